@@ -1,0 +1,1 @@
+//! bench (placeholder, filled by its issue).

@@ -1,0 +1,1 @@
+//! controller_node (placeholder, filled by its issue).

@@ -1,0 +1,1 @@
+//! lab (placeholder, filled by its issue).

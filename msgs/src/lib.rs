@@ -1,0 +1,1 @@
+//! msgs (placeholder, filled by its issue).

@@ -1,0 +1,1 @@
+//! ode-sys (placeholder, filled by its issue).

@@ -1,0 +1,1 @@
+//! ode (placeholder, filled by its issue).

@@ -1,0 +1,1 @@
+//! sim_core (placeholder, filled by its issue).

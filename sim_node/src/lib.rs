@@ -1,0 +1,1 @@
+//! sim_node (placeholder, filled by its issue).
