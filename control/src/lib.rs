@@ -1,1 +1,19 @@
-//! control (placeholder, filled by its issue).
+//! Control core of the stack: linear models, zero-order-hold discretisation, the discrete
+//! Riccati equation / LQR, the real-time control laws and the discrete "theory" predictions.
+//! Pure Rust, no ROS dependency.
+//!
+//! Conventions are stated once, where they live: state order, units and the sign of `u` in
+//! [`model`]; the LQR sign convention `u = −K·x` in [`lqr`]; the law lifecycle and the torque /
+//! motor commands in [`law`]; the per-tick prediction (impulse, delay) in [`theory`].
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod expm;
+pub mod law;
+pub mod lqr;
+pub mod model;
+pub mod theory;
+
+pub use law::{build, Command, ControlError, Controller, Law, LawParams, State};
+pub use lqr::{dlqr, Lqr, LqrError};
+pub use model::{zoh, Plant};

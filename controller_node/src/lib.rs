@@ -1,1 +1,9 @@
-//! controller_node (placeholder, filled by its issue).
+//! `controller_node`: one control law of the [`control`] crate as a ROS 2
+//! node. [`config`] turns flags and a params YAML into a [`control::LawParams`];
+//! [`adapter`] converts between `sensor_msgs/JointState` and the law's
+//! `State`/`Command` (pure, tested without DDS); [`node`] is the DDS shell.
+#![forbid(unsafe_code)]
+
+pub mod adapter;
+pub mod config;
+pub mod node;

@@ -1,0 +1,165 @@
+//! Command-line flags and the durations of a quick / full run (they differ only in durations).
+
+use std::path::{Path, PathBuf};
+
+use clap::Parser;
+
+/// `bench [--quick] [--out bench/results.json] [--python PATH]`.
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "bench",
+    about = "Benchmarks of the stack over DDS: Rust vs rclpy controller (alternating), latency, \
+             jitter, max rate, lockstep throughput, ODE cost, resources"
+)]
+pub struct Cli {
+    /// Short durations (about a minute in all); the full run differs only in durations.
+    #[arg(long)]
+    pub quick: bool,
+    /// Where to write the JSON results.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Markdown file whose results section (between the `<!-- bench:results -->` markers) is
+    /// rewritten; default: README.md next to `--out`.
+    #[arg(long)]
+    pub readme: Option<PathBuf>,
+    /// Do not touch any README.
+    #[arg(long)]
+    pub no_readme: bool,
+    /// Python with rclpy for the rclpy controller (else env STACK_PYTHON, else
+    /// `<repo>/.venv/bin/python`).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    /// Directory with `sim_node` and `controller_node` (else env STACK_BIN_DIR, else the
+    /// directory of this executable if it has them, else `<repo>/target/release`).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Where child logs and latency CSVs go (default /tmp/bench-logs/<pid>).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// Run the children (sim and controllers alike) under SCHED_FIFO with this priority (root).
+    #[arg(long)]
+    pub rt_prio: Option<u8>,
+    /// Set the children's timer slack (ns; Linux default 50000) before exec.
+    #[arg(long)]
+    pub timer_slack_ns: Option<u64>,
+    /// Run only these sections (comma list of: ode, inproc, 30, 1k, search, max, lockstep).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Override the measured length of every real-time segment, s.
+    #[arg(long)]
+    pub segment_s: Option<f64>,
+    /// Skip the rclpy controller (Rust only; no ratio).
+    #[arg(long)]
+    pub no_rclpy: bool,
+}
+
+/// How long each part runs.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Durations {
+    /// Timed ODE ticks per substep count, s.
+    pub ode_s: f64,
+    /// In-process lockstep, s.
+    pub inproc_s: f64,
+    /// Sim time given to discovery before the measured window, s.
+    pub warmup_s: f64,
+    /// 30 Hz: segment length (s) and rounds (each round = one Rust + one rclpy segment).
+    pub seg_30_s: f64,
+    /// Rounds at 30 Hz.
+    pub rounds_30: u32,
+    /// 1 kHz segment length, s.
+    pub seg_1k_s: f64,
+    /// Rounds at 1 kHz.
+    pub rounds_1k: u32,
+    /// One probe of the max-rate search, s.
+    pub probe_s: f64,
+    /// Segment length at the max rate found, s.
+    pub seg_max_s: f64,
+    /// Rounds at the max rate found.
+    pub rounds_max: u32,
+    /// Lockstep run (wall time after matching), s.
+    pub lockstep_s: f64,
+}
+
+impl Durations {
+    /// `--quick`: about a minute in all.
+    pub const QUICK: Durations = Durations {
+        ode_s: 0.3,
+        inproc_s: 1.0,
+        warmup_s: 1.5,
+        seg_30_s: 3.0,
+        rounds_30: 1,
+        seg_1k_s: 2.5,
+        rounds_1k: 1,
+        probe_s: 1.5,
+        seg_max_s: 2.0,
+        rounds_max: 1,
+        lockstep_s: 2.0,
+    };
+    /// Full: 60 s per controller at 30 Hz, 1 kHz and the max rate (in 2 or 4 alternating
+    /// segments).
+    pub const FULL: Durations = Durations {
+        ode_s: 2.0,
+        inproc_s: 5.0,
+        warmup_s: 1.5,
+        seg_30_s: 30.0,
+        rounds_30: 2,
+        seg_1k_s: 15.0,
+        rounds_1k: 4,
+        probe_s: 10.0,
+        seg_max_s: 15.0,
+        rounds_max: 4,
+        lockstep_s: 10.0,
+    };
+}
+
+impl Cli {
+    /// Durations of this run (with `--segment-s` applied).
+    pub fn durations(&self) -> Durations {
+        let mut d = if self.quick {
+            Durations::QUICK
+        } else {
+            Durations::FULL
+        };
+        if let Some(s) = self.segment_s {
+            d.seg_30_s = s;
+            d.seg_1k_s = s;
+            d.seg_max_s = s;
+            d.probe_s = s;
+        }
+        d
+    }
+
+    /// Whether section `name` runs.
+    pub fn wants(&self, name: &str) -> bool {
+        self.only.is_empty() || self.only.iter().any(|s| s == name)
+    }
+}
+
+/// The workspace root (this crate's parent directory at build time).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Resolve a path flag, else an environment variable, else a default.
+pub fn flag_env_default(flag: &Option<PathBuf>, env: &str, default: PathBuf) -> PathBuf {
+    if let Some(p) = flag {
+        return p.clone();
+    }
+    match std::env::var_os(env) {
+        Some(v) if !v.is_empty() => PathBuf::from(v),
+        _ => default,
+    }
+}
+
+/// The directory holding `sim_node` / `controller_node`.
+pub fn bin_dir(cli: &Cli) -> PathBuf {
+    let fallback = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+        .filter(|d| d.join("sim_node").is_file() && d.join("controller_node").is_file())
+        .unwrap_or_else(|| repo_root().join("target").join("release"));
+    flag_env_default(&cli.bin_dir, "STACK_BIN_DIR", fallback)
+}

@@ -1,0 +1,377 @@
+//! Continuous linear models and their zero-order-hold discretisation.
+//!
+//! # Conventions (used by the whole crate)
+//! - State order `x = [θ, θ̇]`: angle in rad, angular velocity in rad/s. Output `y = θ` (`C = [1, 0]`).
+//! - Input `u`: torque in N·m about the joint axis; positive `u` accelerates `θ` positively.
+//! - Feedback is `u = −K·x` (MATLAB / python-control sign), see [`crate::lqr`] and [`crate::law`].
+//! - Time in seconds; the control period `h` (default 1/30 s) is the ZOH sample time.
+//!
+//! # Models
+//! - **ankle** (inverted pendulum linearised about upright, θ = 0 up):
+//!   `θ̈ = (g/l)·θ + u/(m·l²)`, i.e. `A = [[0, 1], [g/l, 0]]`, `B = [0, 1/(m l²)]`. With
+//!   `m = l = g = 1` this is the paper's normalised `A = [[0, 1], [1, 0]]`, `B = [0, 1]`.
+//! - **falling_body** (free-fall leg angle, a double integrator): `θ̈ = b·u`, `A = [[0, 1], [0, 0]]`,
+//!   `B = [0, b]`. The paper writes `B = [0, −1]`; here the sign and size of `b` come from the
+//!   scenario (`b = 1/I₁ + 1/(I₂ + μd²)` in the simulator), so positive torque gives positive `θ̈`.
+//!
+//! # Discretisation
+//! [`zoh`] computes `exp([[A, B], [0, 0]]·h) = [[A_d, B_d], [0, I]]` with [`crate::expm::expm`]
+//! (scaling and squaring, Padé 13). For the ankle at `h = 1/30`:
+//! normalised `A_d = [[1.000556, 0.033340], [0.033340, 1.000556]]`, `B_d = [0.000556, 0.033340]`;
+//! physical (`m = l = 1`, `g = 9.81`) `A_d = [[1.00545, 0.03339], [0.32759, 1.00545]]`,
+//! `B_d = [0.000556, 0.03339]`. The paper prints `B_d = [0.005, 0.033]`: its first entry is wrong,
+//! ZOH gives ≈ `h²/2 = 0.000556`.
+
+use nalgebra::{DMatrix, Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::expm::{expm, ExpmError};
+
+/// Default control period: 30 Hz.
+pub const DEFAULT_PERIOD_S: f64 = 1.0 / 30.0;
+/// Standard gravity used by the physical ankle.
+pub const STANDARD_GRAVITY_M_S2: f64 = 9.81;
+
+/// Errors from model construction and discretisation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// A plant or discretisation parameter is out of range.
+    #[error("invalid {field}: {reason}")]
+    InvalidParameter {
+        /// Name of the offending field.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Matrices of incompatible shapes.
+    #[error("dimension mismatch: {0}")]
+    Dimension(String),
+    /// The matrix exponential failed.
+    #[error(transparent)]
+    Expm(#[from] ExpmError),
+}
+
+fn default_mass() -> f64 {
+    1.0
+}
+fn default_length() -> f64 {
+    1.0
+}
+fn default_gravity() -> f64 {
+    STANDARD_GRAVITY_M_S2
+}
+fn default_b() -> f64 {
+    1.0
+}
+
+/// A plant with a 2-state linear model `ẋ = A x + B u`, `x = [θ, θ̇]`, `u` in N·m.
+///
+/// Serialised with an internal tag: `{"kind": "ankle", "mass_kg": 1, "length_m": 1,
+/// "gravity_m_s2": 9.81}` or `{"kind": "falling_body", "b": 2.5}`; missing fields take the
+/// physical defaults (`m = l = 1`, `g = 9.81`, `b = 1`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Plant {
+    /// Inverted pendulum on an actuated ankle, linearised about upright.
+    Ankle {
+        /// Point mass (kg).
+        #[serde(default = "default_mass")]
+        mass_kg: f64,
+        /// Pivot-to-mass distance (m).
+        #[serde(default = "default_length")]
+        length_m: f64,
+        /// Gravity (m/s², positive = pulling the mass down).
+        #[serde(default = "default_gravity")]
+        gravity_m_s2: f64,
+    },
+    /// Free-falling body: double integrator `θ̈ = b·u` (`b` in rad/s² per N·m).
+    FallingBody {
+        /// Input gain, rad/(s²·N·m).
+        #[serde(default = "default_b")]
+        b: f64,
+    },
+}
+
+impl Default for Plant {
+    /// The paper's physical ankle: `m = 1 kg`, `l = 1 m`, `g = 9.81 m/s²`.
+    fn default() -> Self {
+        Self::ankle_physical()
+    }
+}
+
+/// A continuous model `ẋ = A x + B u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Continuous {
+    /// System matrix.
+    pub a: Matrix2<f64>,
+    /// Input vector.
+    pub b: Vector2<f64>,
+}
+
+/// A discrete model `x[n+1] = A_d x[n] + B_d u[n]` at period `period_s` (zero-order hold).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discrete {
+    /// Discrete system matrix.
+    pub a: Matrix2<f64>,
+    /// Discrete input vector.
+    pub b: Vector2<f64>,
+    /// Sample period (s).
+    pub period_s: f64,
+}
+
+impl Discrete {
+    /// `A_d` as a dynamic matrix (for [`crate::lqr::dlqr`]).
+    pub fn a_dyn(&self) -> DMatrix<f64> {
+        DMatrix::from_iterator(2, 2, self.a.iter().copied())
+    }
+    /// `B_d` as a 2×1 dynamic matrix.
+    pub fn b_dyn(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 1, self.b.as_slice())
+    }
+}
+
+impl Plant {
+    /// The physical ankle of the paper's experiment (`m = l = 1`, `g = 9.81`).
+    pub fn ankle_physical() -> Self {
+        Plant::Ankle {
+            mass_kg: 1.0,
+            length_m: 1.0,
+            gravity_m_s2: STANDARD_GRAVITY_M_S2,
+        }
+    }
+
+    /// The paper's normalised ankle (`m = l = g = 1`): `A = [[0, 1], [1, 0]]`, `B = [0, 1]`.
+    pub fn ankle_normalised() -> Self {
+        Plant::Ankle {
+            mass_kg: 1.0,
+            length_m: 1.0,
+            gravity_m_s2: 1.0,
+        }
+    }
+
+    /// Scenario name: `"ankle"` or `"falling_body"`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Plant::Ankle { .. } => "ankle",
+            Plant::FallingBody { .. } => "falling_body",
+        }
+    }
+
+    /// Check that every parameter is finite and physically meaningful.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field: &'static str, reason: &str| {
+            Err(ModelError::InvalidParameter {
+                field,
+                reason: reason.to_string(),
+            })
+        };
+        match *self {
+            Plant::Ankle {
+                mass_kg,
+                length_m,
+                gravity_m_s2,
+            } => {
+                if !(mass_kg.is_finite() && mass_kg > 0.0) {
+                    return bad("mass_kg", &format!("must be finite and > 0, got {mass_kg}"));
+                }
+                if !(length_m.is_finite() && length_m > 0.0) {
+                    return bad(
+                        "length_m",
+                        &format!("must be finite and > 0, got {length_m}"),
+                    );
+                }
+                if !gravity_m_s2.is_finite() {
+                    return bad(
+                        "gravity_m_s2",
+                        &format!("must be finite, got {gravity_m_s2}"),
+                    );
+                }
+            }
+            Plant::FallingBody { b } => {
+                if !(b.is_finite() && b != 0.0) {
+                    return bad("b", &format!("must be finite and non-zero, got {b}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The continuous model (see the module docs).
+    pub fn continuous(&self) -> Continuous {
+        match *self {
+            Plant::Ankle {
+                mass_kg,
+                length_m,
+                gravity_m_s2,
+            } => Continuous {
+                a: Matrix2::new(0.0, 1.0, gravity_m_s2 / length_m, 0.0),
+                b: Vector2::new(0.0, 1.0 / (mass_kg * length_m * length_m)),
+            },
+            Plant::FallingBody { b } => Continuous {
+                a: Matrix2::new(0.0, 1.0, 0.0, 0.0),
+                b: Vector2::new(0.0, b),
+            },
+        }
+    }
+
+    /// Zero-order-hold discretisation at `period_s`.
+    pub fn discretise(&self, period_s: f64) -> Result<Discrete, ModelError> {
+        self.validate()?;
+        let c = self.continuous();
+        let a = DMatrix::from_iterator(2, 2, c.a.iter().copied());
+        let b = DMatrix::from_column_slice(2, 1, c.b.as_slice());
+        let (ad, bd) = zoh(&a, &b, period_s)?;
+        Ok(Discrete {
+            a: Matrix2::from_iterator(ad.iter().copied()),
+            b: Vector2::new(bd[(0, 0)], bd[(1, 0)]),
+            period_s,
+        })
+    }
+}
+
+/// Zero-order-hold discretisation of `ẋ = A x + B u` with sample time `h`:
+/// `[[A_d, B_d], [0, I]] = exp([[A, B], [0, 0]]·h)` (Padé 13 scaling and squaring, see
+/// [`crate::expm`]). Returns `(A_d, B_d)`.
+pub fn zoh(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    h: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+    if !(h.is_finite() && h > 0.0) {
+        return Err(ModelError::InvalidParameter {
+            field: "period_s",
+            reason: format!("must be finite and > 0, got {h}"),
+        });
+    }
+    let n = a.nrows();
+    if a.ncols() != n {
+        return Err(ModelError::Dimension(format!(
+            "A must be square, got {}x{}",
+            a.nrows(),
+            a.ncols()
+        )));
+    }
+    if b.nrows() != n {
+        return Err(ModelError::Dimension(format!(
+            "B must have {n} rows like A, got {}x{}",
+            b.nrows(),
+            b.ncols()
+        )));
+    }
+    let m = b.ncols();
+    let mut big = DMatrix::<f64>::zeros(n + m, n + m);
+    big.view_mut((0, 0), (n, n)).copy_from(&(a * h));
+    big.view_mut((0, n), (n, m)).copy_from(&(b * h));
+    let e = expm(&big)?;
+    Ok((
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const H: f64 = 1.0 / 30.0;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn normalised_ankle_known_values() {
+        let d = Plant::ankle_normalised().discretise(H).unwrap();
+        // Closed forms: A_d = [[cosh h, sinh h], [sinh h, cosh h]], B_d = [cosh h − 1, sinh h].
+        assert!(close(d.a[(0, 0)], H.cosh(), 1e-15));
+        assert!(close(d.a[(0, 1)], H.sinh(), 1e-15));
+        assert!(close(d.a[(1, 0)], H.sinh(), 1e-15));
+        assert!(close(d.a[(1, 1)], H.cosh(), 1e-15));
+        assert!(close(d.b[0], H.cosh() - 1.0, 1e-15));
+        assert!(close(d.b[1], H.sinh(), 1e-15));
+        // The issue's rounded values.
+        assert!(close(d.a[(0, 0)], 1.000556, 5e-7));
+        assert!(close(d.a[(0, 1)], 0.033340, 5e-7));
+        assert!(close(d.b[0], 0.000556, 5e-7));
+        assert!(close(d.b[1], 0.033340, 5e-7));
+        // The paper's B_d[0] = 0.005 is off by ~10x: ZOH gives h²/2 to leading order.
+        assert!(close(d.b[0], H * H / 2.0, 1e-7));
+        assert!((d.b[0] - 0.005).abs() > 0.004);
+    }
+
+    #[test]
+    fn physical_ankle_known_values() {
+        let d = Plant::ankle_physical().discretise(H).unwrap();
+        let w = 9.81f64.sqrt();
+        assert!(close(d.a[(0, 0)], (w * H).cosh(), 1e-15));
+        assert!(close(d.a[(0, 1)], (w * H).sinh() / w, 1e-15));
+        assert!(close(d.a[(1, 0)], (w * H).sinh() * w, 1e-14));
+        assert!(close(d.b[0], ((w * H).cosh() - 1.0) / 9.81, 1e-15));
+        assert!(close(d.a[(0, 0)], 1.00545, 5e-6));
+        assert!(close(d.a[(0, 1)], 0.03339, 5e-6));
+        assert!(close(d.a[(1, 0)], 0.32759, 5e-6));
+        assert!(close(d.a[(1, 1)], 1.00545, 5e-6));
+        assert!(close(d.b[0], 0.000556, 5e-7));
+        assert!(close(d.b[1], 0.03339, 5e-6));
+    }
+
+    #[test]
+    fn falling_body_is_exact_double_integrator() {
+        let b = -2.5;
+        let d = Plant::FallingBody { b }.discretise(H).unwrap();
+        assert_eq!(d.a[(1, 0)], 0.0);
+        assert!(close(d.a[(0, 0)], 1.0, 1e-15));
+        assert!(close(d.a[(0, 1)], H, 1e-15));
+        assert!(close(d.b[0], b * H * H / 2.0, 1e-15));
+        assert!(close(d.b[1], b * H, 1e-15));
+    }
+
+    #[test]
+    fn scaled_ankle_mass_and_length() {
+        let (m, l, g) = (2.0, 0.5, 9.81);
+        let p = Plant::Ankle {
+            mass_kg: m,
+            length_m: l,
+            gravity_m_s2: g,
+        };
+        let c = p.continuous();
+        assert_eq!(c.a[(1, 0)], g / l);
+        assert_eq!(c.b[1], 1.0 / (m * l * l));
+    }
+
+    #[test]
+    fn validation_and_zoh_errors() {
+        assert!(Plant::Ankle {
+            mass_kg: 0.0,
+            length_m: 1.0,
+            gravity_m_s2: 9.81
+        }
+        .validate()
+        .is_err());
+        assert!(Plant::FallingBody { b: f64::NAN }.validate().is_err());
+        let p = Plant::default();
+        assert!(matches!(
+            p.discretise(-1.0),
+            Err(ModelError::InvalidParameter {
+                field: "period_s",
+                ..
+            })
+        ));
+        assert!(p.discretise(f64::NAN).is_err());
+        let a = DMatrix::<f64>::zeros(2, 2);
+        assert!(matches!(
+            zoh(&a, &DMatrix::zeros(3, 1), 0.1),
+            Err(ModelError::Dimension(_))
+        ));
+    }
+
+    #[test]
+    fn serde_defaults() {
+        let p: Plant = serde_json::from_str(r#"{"kind":"ankle"}"#).unwrap();
+        assert_eq!(p, Plant::ankle_physical());
+        let p: Plant = serde_json::from_str(r#"{"kind":"falling_body","b":3.0}"#).unwrap();
+        assert_eq!(p, Plant::FallingBody { b: 3.0 });
+        let s = serde_json::to_string(&Plant::default()).unwrap();
+        assert_eq!(serde_json::from_str::<Plant>(&s).unwrap(), Plant::default());
+    }
+}

@@ -1,0 +1,26 @@
+//! `controller_node` binary: parse flags, resolve the law, run.
+
+use clap::Parser;
+use controller_node::config::{Cli, ControllerConfig};
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,rustdds=error,ros2_client=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let cfg = match ControllerConfig::resolve(&cli) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("controller_node: error: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = controller_node::node::run(cfg) {
+        eprintln!("controller_node: error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,245 @@
+//! The DDS shell of a controller: subscribe `/joint_states`, answer each
+//! state with one `/joint_command` (hot standby: always, active or not), and
+//! follow `/active_controller` to run the law's activate/deactivate hooks.
+//!
+//! Reconfiguration (a parameter set) builds and configures the new law on the
+//! parameter-service thread; the loop only swaps a ready `Box<dyn Controller>`
+//! at the next state, so `update` stays allocation-free and never waits.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context as _;
+use control::law::{build, Controller, LawParams, State};
+use futures::StreamExt;
+
+use msgs::{qos, topics, JointState, RosMessage, StringMsg};
+use ros2_client::{Name, NodeName, NodeOptions, Publisher};
+use tracing::{info, warn};
+
+use crate::adapter::{command_msg, state_from_msg};
+use crate::config::{apply_parameter, declared, ControllerConfig};
+
+/// A reconfigured law waiting to be swapped in, plus the params it came from.
+#[derive(Default)]
+struct Pending {
+    controller: Option<Box<dyn Controller>>,
+}
+
+struct Shared {
+    params: Mutex<LawParams>,
+    pending: Mutex<Pending>,
+    has_pending: AtomicBool,
+    started: AtomicBool,
+}
+
+#[derive(Default)]
+struct Counters {
+    states: AtomicU64,
+    commands: AtomicU64,
+    rejected_states: AtomicU64,
+    law_errors: AtomicU64,
+}
+
+/// Run the controller until SIGINT/SIGTERM.
+pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
+    let shutdown = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
+    }
+    let mut controller = build(cfg.law, &cfg.params).context("building the law")?;
+    let k_now = controller.gain().unwrap_or(cfg.params.k);
+    info!(
+        "controller '{}': law {} {:?}",
+        cfg.name,
+        cfg.law,
+        controller.describe()
+    );
+
+    let shared = Arc::new(Shared {
+        params: Mutex::new(cfg.params.clone()),
+        pending: Mutex::new(Pending::default()),
+        has_pending: AtomicBool::new(false),
+        started: AtomicBool::new(false),
+    });
+    let law = cfg.law;
+    let mut opts = NodeOptions::new().enable_rosout(true);
+    for (n, v) in declared(&cfg, k_now) {
+        opts = opts.declare_parameter(n, v);
+    }
+    let vs = Arc::clone(&shared);
+    let acts = Arc::clone(&shared);
+    let opts = opts
+        .parameter_validator(Box::new(move |name, value| {
+            if !vs.started.load(Ordering::Acquire) {
+                return Ok(());
+            }
+            let p = vs.params.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            apply_parameter(law, &p, name, value).map(|_| ())
+        }))
+        .parameter_set_action(Box::new(move |name, value| {
+            if !acts.started.load(Ordering::Acquire) {
+                return Ok(());
+            }
+            let mut p = acts.params.lock().unwrap_or_else(|e| e.into_inner());
+            let next = apply_parameter(law, &p, name, value)?;
+            let c = build(law, &next).map_err(|e| e.to_string())?;
+            info!(
+                "parameter {name} = {value:?}: new law ready {:?}",
+                c.describe()
+            );
+            *p = next;
+            acts.pending
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .controller = Some(c);
+            acts.has_pending.store(true, Ordering::Release);
+            Ok(())
+        }));
+
+    let ctx = msgs::ros_context().context("ROS context")?;
+    let mut node = ctx
+        .new_node(
+            NodeName::new("/", &cfg.name).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?,
+            opts,
+        )
+        .map_err(|e| anyhow::anyhow!("creating node: {e}"))?;
+
+    let topic = |node: &mut ros2_client::Node, name: &str, ty, q: &ros2_client::QosProfile| {
+        let n = Name::parse(name).map_err(|e| anyhow::anyhow!("{name}: {e:?}"))?;
+        node.create_topic(&n, ty, q)
+            .map_err(|e| anyhow::anyhow!("{name}: {e:?}"))
+    };
+    let t = topic(
+        &mut node,
+        topics::JOINT_STATES,
+        JointState::type_name(),
+        &qos::state(),
+    )?;
+    let states = node
+        .create_subscription::<JointState>(&t, Some(qos::state()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic(
+        &mut node,
+        topics::JOINT_COMMAND,
+        JointState::type_name(),
+        &qos::command(),
+    )?;
+    let commands: Publisher<JointState> = node
+        .create_publisher(&t, Some(qos::command()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic(
+        &mut node,
+        topics::ACTIVE_CONTROLLER,
+        StringMsg::type_name(),
+        &qos::active_controller(),
+    )?;
+    let active_sub = node
+        .create_subscription::<StringMsg>(&t, Some(qos::active_controller()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+
+    let spinner = node
+        .spinner()
+        .map_err(|e| anyhow::anyhow!("spinner: {e:?}"))?;
+    std::thread::Builder::new()
+        .name("ros-spinner".into())
+        .spawn(move || {
+            if let Err(e) = smol::block_on(spinner.spin()) {
+                warn!("spinner stopped: {e:?}");
+            }
+        })
+        .context("spawn spinner")?;
+    shared.started.store(true, Ordering::Release);
+
+    let counters = Counters::default();
+    let mut is_active = false;
+    let mut last_state = State::default();
+    let name = cfg.name.clone();
+    let joint = cfg.joint.clone();
+
+    smol::block_on(async {
+        let mut state_stream = std::pin::pin!(states.async_stream());
+        let mut active_stream = std::pin::pin!(active_sub.async_stream());
+        let mut tick = smol::Timer::interval(Duration::from_millis(100)).fuse();
+        loop {
+            futures::select_biased! {
+                s = state_stream.next() => {
+                    let Some(s) = s else { break };
+                    let msg = match s {
+                        Ok((msg, _)) => msg,
+                        Err(e) => {
+                            counters.rejected_states.fetch_add(1, Ordering::Relaxed);
+                            tracing::debug!("undecodable /joint_states sample: {e:?}");
+                            continue;
+                        }
+                    };
+                    counters.states.fetch_add(1, Ordering::Relaxed);
+                    if shared.has_pending.swap(false, Ordering::Acquire) {
+                        if let Some(mut c) = shared.pending.lock().unwrap_or_else(|e| e.into_inner()).controller.take() {
+                            if is_active {
+                                c.activate(&last_state);
+                            }
+                            controller = c;
+                            if let Some(k) = controller.gain() {
+                                info!("law swapped in; K = {k:?}");
+                            }
+                        }
+                    }
+                    let state = match state_from_msg(&msg, joint.as_deref()) {
+                        Ok(s) => s,
+                        Err(r) => {
+                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
+                                warn!("state rejected ({r:?}): not answered");
+                            }
+                            continue;
+                        }
+                    };
+                    last_state = state;
+                    match controller.update(&state) {
+                        Ok(cmd) => {
+                            if let Err(e) = commands.publish(command_msg(&msg, &name, cmd)) {
+                                warn!("publishing /joint_command failed: {e:?}");
+                            } else {
+                                counters.commands.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                        Err(e) => {
+                            if counters.law_errors.fetch_add(1, Ordering::Relaxed) < 5 {
+                                warn!("law refused the state: {e}");
+                            }
+                        }
+                    }
+                }
+                a = active_stream.next() => {
+                    if let Some(Ok((msg, _))) = a {
+                        let now_active = msg.data == name;
+                        if now_active && !is_active {
+                            controller.activate(&last_state);
+                            info!("now active");
+                        } else if !now_active && is_active {
+                            controller.deactivate();
+                            info!("now standby ('{}' is active)", msg.data);
+                        }
+                        is_active = now_active;
+                    }
+                }
+                _ = tick.next() => {
+                    if shutdown.load(Ordering::Relaxed) {
+                        break;
+                    }
+                }
+            }
+        }
+    });
+    info!(
+        "controller '{}' stopped: {} states, {} commands, {} states rejected, {} law errors",
+        cfg.name,
+        counters.states.load(Ordering::Relaxed),
+        counters.commands.load(Ordering::Relaxed),
+        counters.rejected_states.load(Ordering::Relaxed),
+        counters.law_errors.load(Ordering::Relaxed)
+    );
+    drop(node);
+    Ok(())
+}

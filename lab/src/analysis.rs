@@ -1,0 +1,550 @@
+//! Metrics of a θ(t) trace and the discrete-theory overlay.
+//!
+//! A [`Trace`] is what both a bag and an in-process run reduce to: samples `θ[k]` at `t_k`, the
+//! actuator torque held during `[t_k, t_k + h)`, who was in charge when, and the impulses.
+//!
+//! # Definitions
+//! * **peak** — the largest `|θ|` at or after the first impulse, and when.
+//! * **settle time** — measured from the first impulse: the earliest time after which `|θ|`
+//!   stays below the threshold (default [`SETTLE_RAD`] = 0.01 rad) until the end of the trace;
+//!   `None` if the last sample is still above it.
+//! * **stable** — the run did not diverge and `|θ|` is below the threshold over the whole final
+//!   second (or final 20 % of the trace when that is shorter).
+//! * **theory overlay** — for each impulse, [`control::theory::predict`] for the law in charge at
+//!   the impulse tick, with that impulse at tick 0 and `θ[0]` = the measured θ (the prediction
+//!   assumes θ̇ = 0 there; the measured θ̇ is reported). It covers the ticks until the next
+//!   impulse, the next controller switch or the end. The deviation ODE − theory is taken tick by
+//!   tick over that window: RMS and peak `|Δθ|`.
+
+use control::law::{Law, LawParams};
+use control::model::Plant;
+use control::theory::{predict, Prediction, PredictionSpec};
+
+use crate::run::RunResult;
+
+/// Default settle threshold (rad).
+pub const SETTLE_RAD: f64 = 0.01;
+
+/// One sample of a trace.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TraceSample {
+    /// Sim time t_k (s).
+    pub t_s: f64,
+    /// θ[k] (rad).
+    pub theta_rad: f64,
+    /// θ̇[k] (rad/s).
+    pub omega_rad_s: f64,
+    /// Actuator torque held during `[t_k, t_k + h)` (N·m); `None` if unknown (last bag sample).
+    pub torque_nm: Option<f64>,
+    /// Ground penetration during the tick (m), if known.
+    pub penetration_m: Option<f64>,
+}
+
+/// A controller in charge over `[from_s, to_s)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Span {
+    /// Start (s).
+    pub from_s: f64,
+    /// End (s).
+    pub to_s: f64,
+    /// Name as published on `/active_controller`.
+    pub name: String,
+    /// The law, when the name is (or maps to) one; `None` → no theory for this span.
+    pub law: Option<Law>,
+    /// The parameters the theory uses for it.
+    pub params: LawParams,
+}
+
+/// A θ(t) record from a bag or a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// What it is (bag path or run description), for titles.
+    pub source: String,
+    /// Joint name ("ankle" / "hip").
+    pub joint: String,
+    /// Control period h (s).
+    pub period_s: f64,
+    /// The linear plant for the theory.
+    pub plant: Plant,
+    /// Samples in time order.
+    pub samples: Vec<TraceSample>,
+    /// Controllers in charge, in time order.
+    pub in_charge: Vec<Span>,
+    /// Impulses `(t_s, torque N·m about the joint axis)`, in time order.
+    pub impulses: Vec<(f64, f64)>,
+    /// Whether the impulses were inferred from the trace (no `/impulse`, no flag).
+    pub impulses_inferred: bool,
+    /// Set when the run diverged (stopped early).
+    pub diverged: Option<String>,
+}
+
+impl Trace {
+    /// The trace of an in-process run.
+    pub fn from_run(run: &RunResult, source: impl Into<String>, joint: &str) -> Trace {
+        let h = run.period_s;
+        let end = run.samples.last().map_or(0.0, |s| s.t_s);
+        let in_charge = run
+            .controllers
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Span {
+                from_s: c.from_tick as f64 * h,
+                to_s: run
+                    .controllers
+                    .get(i + 1)
+                    .map_or(end, |n| n.from_tick as f64 * h),
+                name: c.name.clone(),
+                law: Some(c.law),
+                params: c.params,
+            })
+            .filter(|s| s.from_s <= end)
+            .collect();
+        let n = run.samples.len();
+        Trace {
+            source: source.into(),
+            joint: joint.to_string(),
+            period_s: h,
+            plant: run.plant,
+            samples: run
+                .samples
+                .iter()
+                .enumerate()
+                .map(|(i, s)| TraceSample {
+                    t_s: s.t_s,
+                    theta_rad: s.theta_rad,
+                    omega_rad_s: s.omega_rad_s,
+                    torque_nm: (i + 1 < n).then_some(s.torque_nm),
+                    penetration_m: Some(s.penetration_m),
+                })
+                .collect(),
+            in_charge,
+            impulses: run
+                .impulses
+                .iter()
+                .map(|(k, v)| (*k as f64 * h, *v))
+                .collect(),
+            impulses_inferred: false,
+            diverged: run.diverged.as_ref().map(|d| d.reason.clone()),
+        }
+    }
+
+    /// The tick index of time `t` (`round(t / h)`).
+    pub fn tick(&self, t_s: f64) -> i64 {
+        (t_s / self.period_s).round() as i64
+    }
+
+    /// The span in charge at time `t`.
+    pub fn in_charge_at(&self, t_s: f64) -> Option<&Span> {
+        let eps = self.period_s * 0.25;
+        self.in_charge
+            .iter()
+            .rev()
+            .find(|s| s.from_s <= t_s + eps)
+            .or(self.in_charge.first())
+    }
+
+    /// Time of the first impulse (or of the first sample).
+    pub fn start_s(&self) -> f64 {
+        self.impulses
+            .first()
+            .map(|i| i.0)
+            .or(self.samples.first().map(|s| s.t_s))
+            .unwrap_or(0.0)
+    }
+}
+
+/// Peak, settle time and stability of a trace.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Metrics {
+    /// Largest |θ| at or after the first impulse (rad).
+    pub peak_abs_theta_rad: f64,
+    /// When (s).
+    pub peak_t_s: f64,
+    /// Settle time after the first impulse (s), `None` if not settled by the end.
+    pub settle_time_s: Option<f64>,
+    /// |θ| at the last sample (rad).
+    pub final_abs_theta_rad: f64,
+    /// See the module docs.
+    pub stable: bool,
+    /// Threshold used (rad).
+    pub settle_rad: f64,
+}
+
+/// Metrics of `trace` with settle threshold `settle_rad`.
+pub fn metrics(trace: &Trace, settle_rad: f64) -> Metrics {
+    let from = trace.start_s();
+    let eps = trace.period_s * 0.25;
+    let after: Vec<&TraceSample> = trace
+        .samples
+        .iter()
+        .filter(|s| s.t_s >= from - eps)
+        .collect();
+    let (mut peak, mut peak_t) = (0.0f64, from);
+    for s in &after {
+        if s.theta_rad.abs() > peak || !s.theta_rad.is_finite() {
+            peak = s.theta_rad.abs();
+            peak_t = s.t_s;
+        }
+    }
+    let last = after.last().map_or(0.0, |s| s.theta_rad.abs());
+    let settle = if last >= settle_rad || !last.is_finite() {
+        None
+    } else {
+        // Earliest index after which everything stays below.
+        let mut idx = after.len();
+        for (i, s) in after.iter().enumerate().rev() {
+            if s.theta_rad.abs() >= settle_rad {
+                break;
+            }
+            idx = i;
+        }
+        after.get(idx).map(|s| (s.t_s - from).max(0.0))
+    };
+    let end = after.last().map_or(from, |s| s.t_s);
+    let tail = 1.0f64.min(0.2 * (end - from));
+    let stable = trace.diverged.is_none()
+        && !after.is_empty()
+        && after
+            .iter()
+            .filter(|s| s.t_s >= end - tail - eps)
+            .all(|s| s.theta_rad.abs() < settle_rad);
+    Metrics {
+        peak_abs_theta_rad: peak,
+        peak_t_s: peak_t,
+        settle_time_s: settle,
+        final_abs_theta_rad: last,
+        stable,
+        settle_rad,
+    }
+}
+
+/// ODE − theory over a window.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Deviation {
+    /// RMS of θ_ODE − θ_theory (rad).
+    pub rms_rad: f64,
+    /// Largest |θ_ODE − θ_theory| (rad).
+    pub peak_rad: f64,
+    /// When (s).
+    pub peak_t_s: f64,
+    /// Ticks compared.
+    pub ticks: usize,
+}
+
+/// The theory prediction over one window of a trace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Overlay {
+    /// Name of the controller in charge.
+    pub name: String,
+    /// Its law.
+    pub law: Law,
+    /// Window start (the impulse), s.
+    pub from_s: f64,
+    /// Window end, s.
+    pub to_s: f64,
+    /// The impulse (N·m, held one tick).
+    pub impulse_nm: f64,
+    /// Measured θ̇ at the window start (the prediction assumes 0), rad/s.
+    pub omega0_rad_s: f64,
+    /// The prediction (ticks from the window start).
+    pub prediction: Prediction,
+    /// `(t_s, θ_theory)` over the window, absolute time.
+    pub points: Vec<(f64, f64)>,
+    /// ODE − theory over the window.
+    pub deviation: Deviation,
+}
+
+/// Compare `trace` against `theory` points `(t, θ)` tick by tick (matching `round(t/h)`), only
+/// over `[from_s, to_s]`.
+pub fn deviation(trace: &Trace, theory: &[(f64, f64)], from_s: f64, to_s: f64) -> Deviation {
+    let base = trace.samples.first().map_or(0, |s| trace.tick(s.t_s));
+    let mut by_tick: Vec<Option<f64>> = Vec::new();
+    for s in &trace.samples {
+        let k = (trace.tick(s.t_s) - base).max(0) as usize;
+        if k >= by_tick.len() {
+            by_tick.resize(k + 1, None);
+        }
+        by_tick[k] = Some(s.theta_rad);
+    }
+    let eps = trace.period_s * 0.25;
+    let (mut sum, mut n, mut peak, mut peak_t) = (0.0, 0usize, 0.0f64, from_s);
+    for &(t, th) in theory {
+        if t < from_s - eps || t > to_s + eps {
+            continue;
+        }
+        let k = trace.tick(t) - base;
+        let Some(Some(ode)) = (k >= 0).then(|| by_tick.get(k as usize).copied().flatten()) else {
+            continue;
+        };
+        let d = ode - th;
+        sum += d * d;
+        n += 1;
+        if d.abs() > peak {
+            peak = d.abs();
+            peak_t = t;
+        }
+    }
+    Deviation {
+        rms_rad: if n > 0 { (sum / n as f64).sqrt() } else { 0.0 },
+        peak_rad: peak,
+        peak_t_s: peak_t,
+        ticks: n,
+    }
+}
+
+/// The theory overlays of `trace` (see the module docs). Returns the overlays and notes about
+/// windows without theory (unknown law, prediction failure).
+pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
+    let mut out = Vec::new();
+    let mut notes = Vec::new();
+    let Some(last) = trace.samples.last() else {
+        return (out, notes);
+    };
+    let end = last.t_s;
+    let h = trace.period_s;
+    let eps = h * 0.25;
+    let mut starts: Vec<(f64, f64)> = trace.impulses.clone();
+    if starts.is_empty() {
+        if let Some(first) = trace.samples.first() {
+            starts.push((first.t_s, 0.0));
+        }
+    }
+    for (i, &(t0, imp)) in starts.iter().enumerate() {
+        if t0 > end + eps {
+            continue;
+        }
+        let next_imp = starts.get(i + 1).map_or(end, |n| n.0);
+        let next_switch = trace
+            .in_charge
+            .iter()
+            .map(|s| s.from_s)
+            .find(|&f| f > t0 + eps)
+            .unwrap_or(end);
+        let to = next_imp.min(next_switch).min(end);
+        let Some(span) = trace.in_charge_at(t0) else {
+            notes.push(format!("no controller known at t = {t0:.3} s: no theory"));
+            continue;
+        };
+        let Some(law) = span.law else {
+            notes.push(format!(
+                "controller '{}' at t = {t0:.3} s is not a known law: no theory (use --law-of {}=LAW)",
+                span.name, span.name
+            ));
+            continue;
+        };
+        let k0 = trace.tick(t0);
+        let at = trace
+            .samples
+            .iter()
+            .find(|s| trace.tick(s.t_s) == k0)
+            .copied()
+            .unwrap_or_default();
+        let params = LawParams {
+            plant: trace.plant,
+            period_s: h,
+            ..span.params
+        };
+        let spec = PredictionSpec {
+            law,
+            params,
+            impulse_nm: imp,
+            seconds: (to - t0).max(0.0),
+            delay_ticks: 0,
+            theta0_rad: at.theta_rad,
+        };
+        match predict(&spec) {
+            Ok(prediction) => {
+                let points: Vec<(f64, f64)> = prediction
+                    .samples
+                    .iter()
+                    .map(|s| (k0 as f64 * h + s.t_s, s.theta_rad))
+                    .collect();
+                let dev = deviation(trace, &points, t0, to);
+                out.push(Overlay {
+                    name: span.name.clone(),
+                    law,
+                    from_s: t0,
+                    to_s: to,
+                    impulse_nm: imp,
+                    omega0_rad_s: at.omega_rad_s,
+                    prediction,
+                    points,
+                    deviation: dev,
+                });
+            }
+            Err(e) => notes.push(format!(
+                "theory for '{}' from t = {t0:.3} s failed: {e}",
+                span.name
+            )),
+        }
+    }
+    (out, notes)
+}
+
+/// Combined deviation of all overlays (RMS over all compared ticks, overall peak).
+pub fn total_deviation(overlays: &[Overlay]) -> Deviation {
+    let mut d = Deviation::default();
+    let mut sum = 0.0;
+    for o in overlays {
+        sum += o.deviation.rms_rad.powi(2) * o.deviation.ticks as f64;
+        d.ticks += o.deviation.ticks;
+        if o.deviation.peak_rad > d.peak_rad {
+            d.peak_rad = o.deviation.peak_rad;
+            d.peak_t_s = o.deviation.peak_t_s;
+        }
+    }
+    if d.ticks > 0 {
+        d.rms_rad = (sum / d.ticks as f64).sqrt();
+    }
+    d
+}
+
+/// Who held the joint when: `"open_loop 0.000–1.000 s, lqr 1.000–5.000 s"`.
+pub fn in_charge_text(trace: &Trace) -> String {
+    trace
+        .in_charge
+        .iter()
+        .map(|s| format!("{} {:.3}–{:.3} s", s.name, s.from_s, s.to_s))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The readable text summary `plot` prints.
+pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> String {
+    let mut s = String::new();
+    let t0 = trace.samples.first().map_or(0.0, |x| x.t_s);
+    let t1 = trace.samples.last().map_or(0.0, |x| x.t_s);
+    s.push_str(&format!(
+        "{}: joint '{}', {} samples, t = {:.3}–{:.3} s at {:.1} Hz\n",
+        trace.source,
+        trace.joint,
+        trace.samples.len(),
+        t0,
+        t1,
+        1.0 / trace.period_s
+    ));
+    if trace.impulses.is_empty() {
+        s.push_str("  impulse:      none\n");
+    }
+    for (t, v) in &trace.impulses {
+        let who = trace.in_charge_at(*t).map_or("?", |x| x.name.as_str());
+        s.push_str(&format!(
+            "  impulse:      {v:+.3} N·m for one tick at t = {t:.3} s ({who} in charge){}\n",
+            if trace.impulses_inferred {
+                ", inferred from the trace"
+            } else {
+                ""
+            }
+        ));
+    }
+    let who_peak = trace.in_charge_at(m.peak_t_s).map_or("?", |x| x.name.as_str());
+    s.push_str(&format!(
+        "  peak |θ|:     {:.4} rad ({:.2}°) at t = {:.3} s, {} in charge\n",
+        m.peak_abs_theta_rad,
+        m.peak_abs_theta_rad.to_degrees(),
+        m.peak_t_s,
+        who_peak
+    ));
+    match m.settle_time_s {
+        Some(ts) => {
+            let at = trace.start_s() + ts;
+            let who = trace.in_charge_at(at).map_or("?", |x| x.name.as_str());
+            s.push_str(&format!(
+                "  settled:      |θ| < {} rad from t = {:.3} s ({:.3} s after the impulse), {} in charge\n",
+                m.settle_rad, at, ts, who
+            ));
+        }
+        None => s.push_str(&format!(
+            "  settled:      no — |θ| = {:.4} rad at the end (threshold {} rad)\n",
+            m.final_abs_theta_rad, m.settle_rad
+        )),
+    }
+    s.push_str(&format!(
+        "  stable:       {}\n",
+        if m.stable { "yes" } else { "no" }
+    ));
+    s.push_str(&format!("  in charge:    {}\n", in_charge_text(trace)));
+    if let Some(d) = &trace.diverged {
+        s.push_str(&format!("  diverged:     {d}\n"));
+    }
+    for o in ov {
+        let k = o
+            .prediction
+            .k
+            .map_or(String::new(), |k| format!(", K = [{:.3}, {:.3}]", k[0], k[1]));
+        s.push_str(&format!(
+            "  theory:       {} ({}{}, |λ|max = {:.4}) {:.3}–{:.3} s: ODE − theory RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s\n",
+            o.name,
+            o.law,
+            k,
+            o.prediction.spectral_radius,
+            o.from_s,
+            o.to_s,
+            o.deviation.rms_rad,
+            o.deviation.peak_rad,
+            o.deviation.peak_t_s
+        ));
+        if o.omega0_rad_s.abs() > 1e-6 {
+            s.push_str(&format!(
+                "                (θ̇ = {:.4} rad/s at the window start; the prediction assumes 0)\n",
+                o.omega0_rad_s
+            ));
+        }
+    }
+    for n in notes {
+        s.push_str(&format!("  note:         {n}\n"));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(theta: &[f64]) -> Trace {
+        Trace {
+            source: "t".into(),
+            joint: "ankle".into(),
+            period_s: 0.1,
+            plant: Plant::default(),
+            samples: theta
+                .iter()
+                .enumerate()
+                .map(|(i, &th)| TraceSample {
+                    t_s: i as f64 * 0.1,
+                    theta_rad: th,
+                    ..Default::default()
+                })
+                .collect(),
+            in_charge: vec![],
+            impulses: vec![(0.0, 1.0)],
+            impulses_inferred: false,
+            diverged: None,
+        }
+    }
+
+    #[test]
+    fn settle_and_peak() {
+        let mut th = vec![0.0, 0.05, 0.2, -0.1, 0.02, 0.005];
+        th.extend(std::iter::repeat_n(0.001, 20));
+        let m = metrics(&trace(&th), SETTLE_RAD);
+        assert_eq!(m.peak_abs_theta_rad, 0.2);
+        assert!((m.peak_t_s - 0.2).abs() < 1e-12);
+        assert!((m.settle_time_s.unwrap() - 0.5).abs() < 1e-12);
+        assert!(m.stable);
+        let m = metrics(&trace(&[0.0, 0.1, 0.2, 0.3]), SETTLE_RAD);
+        assert_eq!(m.settle_time_s, None);
+        assert!(!m.stable);
+    }
+
+    #[test]
+    fn deviation_matches_by_tick() {
+        let t = trace(&[0.0, 1.0, 2.0, 3.0]);
+        let th = [(0.0, 0.0), (0.1, 1.0), (0.2, 1.0), (0.3, 3.0)];
+        let d = deviation(&t, &th, 0.0, 0.3);
+        assert_eq!(d.ticks, 4);
+        assert!((d.peak_rad - 1.0).abs() < 1e-12);
+        assert!((d.rms_rad - 0.5).abs() < 1e-12);
+        assert!((d.peak_t_s - 0.2).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,541 @@
+//! Reading a rosbag2 MCAP bag (as written by `record` or `ros2 bag record -s mcap`).
+//!
+//! The path is either a bag folder (every `*.mcap` in it is read, in name order; `metadata.yaml`
+//! is not needed) or one `.mcap` file. Messages are decoded from CDR with [`msgs::cdr`]:
+//! `/joint_states` (`sensor_msgs/msg/JointState`), `/active_controller` (`std_msgs/msg/String`)
+//! and `/impulse` (`geometry_msgs/msg/WrenchStamped`); other topics are counted only. A file cut
+//! short (a killed recorder) is read up to the damage, with a warning.
+//!
+//! # From messages to a [`Trace`]
+//! * θ, θ̇ come from `/joint_states` `position[0]`, `velocity[0]`, time from the header stamp
+//!   (sim time). Lockstep republishes a state when it retries, so duplicate stamps keep the last.
+//! * The sim publishes in `effort[0]` the torque applied during the tick that *led* to the state,
+//!   so the torque held over `[t_k, t_k + h)` is the effort of the message stamped `t_{k+1}`.
+//! * `/active_controller` carries no stamp: the sim publishes it just before the first state the
+//!   new controller answers, so a change is placed at the stamp of the first `/joint_states`
+//!   logged at or after it.
+//! * `/impulse` is applied during the tick whose state was the last one logged before it; its
+//!   torque about the joint axis is `torque.y` (the joints turn about +y).
+//! * Without `/impulse` (impulses scheduled with `sim_node --impulse-at` are not published) and
+//!   without `--impulse-at` given to `plot`, the first impulse is *inferred*: the first tick
+//!   where a trace that starts at rest departs from rest, with the torque that explains the jump
+//!   in θ̇ through the ZOH model (`Δθ̇ = B_d[1]·(u + impulse)` plus the free response).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use control::law::{Law, LawParams};
+use control::model::Plant;
+use mcap::MessageStream;
+use msgs::{JointState, StringMsg, WrenchStamped};
+use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
+
+use crate::analysis::{Span, Trace, TraceSample};
+use crate::run::{plant_of, Impulse};
+use crate::{LabError, Result};
+
+/// One `/joint_states` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointStateMsg {
+    /// MCAP log time (ns, wall clock of the recorder).
+    pub log_ns: u64,
+    /// Header stamp (s, sim time).
+    pub t_s: f64,
+    /// Joint name (first entry).
+    pub joint: String,
+    /// θ (rad).
+    pub position: f64,
+    /// θ̇ (rad/s).
+    pub velocity: f64,
+    /// Applied torque of the tick that led here (N·m).
+    pub effort: f64,
+}
+
+/// One `/active_controller` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActiveMsg {
+    /// MCAP log time (ns).
+    pub log_ns: u64,
+    /// Controller name.
+    pub name: String,
+}
+
+/// One `/impulse` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImpulseMsg {
+    /// MCAP log time (ns).
+    pub log_ns: u64,
+    /// World-frame torque (N·m).
+    pub torque: [f64; 3],
+}
+
+/// The decoded content of a bag.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bag {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// `/joint_states`, in log order.
+    pub joint_states: Vec<JointStateMsg>,
+    /// `/active_controller`, in log order.
+    pub active: Vec<ActiveMsg>,
+    /// `/impulse`, in log order.
+    pub impulses: Vec<ImpulseMsg>,
+    /// Message count per topic (all topics).
+    pub counts: BTreeMap<String, usize>,
+    /// Problems met while reading (truncation, undecodable messages).
+    pub warnings: Vec<String>,
+}
+
+fn mcap_files(path: &Path) -> Result<Vec<PathBuf>> {
+    if path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    if !path.is_dir() {
+        return Err(LabError::input(format!(
+            "bag {} does not exist (give a rosbag2 folder or a .mcap file)",
+            path.display()
+        )));
+    }
+    let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(|e| LabError::input(format!("cannot read bag folder {}: {e}", path.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(LabError::input(format!(
+            "bag folder {} has no .mcap file",
+            path.display()
+        )));
+    }
+    Ok(files)
+}
+
+/// Read and decode a bag (see the module docs).
+pub fn read_bag(path: &Path) -> Result<Bag> {
+    let mut bag = Bag {
+        path: path.to_path_buf(),
+        ..Bag::default()
+    };
+    for file in mcap_files(path)? {
+        let bytes = std::fs::read(&file)
+            .map_err(|e| LabError::input(format!("cannot read {}: {e}", file.display())))?;
+        let stream = MessageStream::new(&bytes).map_err(|e| {
+            LabError::input(format!("{} is not an MCAP file: {e}", file.display()))
+        })?;
+        let mut undecodable = 0usize;
+        for m in stream {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    bag.warnings.push(format!(
+                        "{}: stopped reading at a damaged record ({e}); using the messages before it",
+                        file.display()
+                    ));
+                    break;
+                }
+            };
+            let topic = m.channel.topic.as_str();
+            *bag.counts.entry(topic.to_string()).or_default() += 1;
+            if m.channel.message_encoding != "cdr" {
+                continue;
+            }
+            let ok = match topic {
+                msgs::topics::JOINT_STATES => match msgs::cdr::decode::<JointState>(&m.data) {
+                    Ok(js) => {
+                        if let (Some(p), Some(name)) = (js.position.first(), js.name.first()) {
+                            bag.joint_states.push(JointStateMsg {
+                                log_ns: m.log_time,
+                                t_s: js.header.stamp.as_secs_f64(),
+                                joint: name.clone(),
+                                position: *p,
+                                velocity: js.velocity.first().copied().unwrap_or(f64::NAN),
+                                effort: js.effort.first().copied().unwrap_or(0.0),
+                            });
+                        }
+                        true
+                    }
+                    Err(_) => false,
+                },
+                msgs::topics::ACTIVE_CONTROLLER => match msgs::cdr::decode::<StringMsg>(&m.data) {
+                    Ok(s) => {
+                        bag.active.push(ActiveMsg {
+                            log_ns: m.log_time,
+                            name: s.data,
+                        });
+                        true
+                    }
+                    Err(_) => false,
+                },
+                msgs::topics::IMPULSE => match msgs::cdr::decode::<WrenchStamped>(&m.data) {
+                    Ok(w) => {
+                        let t = w.wrench.torque;
+                        bag.impulses.push(ImpulseMsg {
+                            log_ns: m.log_time,
+                            torque: [t.x, t.y, t.z],
+                        });
+                        true
+                    }
+                    Err(_) => false,
+                },
+                _ => true,
+            };
+            if !ok {
+                undecodable += 1;
+            }
+        }
+        if undecodable > 0 {
+            bag.warnings.push(format!(
+                "{}: {undecodable} message(s) could not be decoded and were skipped",
+                file.display()
+            ));
+        }
+    }
+    bag.joint_states.sort_by_key(|m| m.log_ns);
+    bag.active.sort_by_key(|m| m.log_ns);
+    bag.impulses.sort_by_key(|m| m.log_ns);
+    Ok(bag)
+}
+
+/// How to interpret a bag for the theory.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TraceOptions {
+    /// Plant; `None` = from the joint name with the paper's default scenario
+    /// (`ankle` → physical ankle, `hip` → the default falling body's `b`).
+    pub plant: Option<Plant>,
+    /// Parameters for every law's theory (K of `gains`, Q/R of `lqr`, …).
+    pub params: LawParams,
+    /// Controller name → law, for names that are not law names.
+    pub law_of: Vec<(String, Law)>,
+    /// Use this law for every controller (overrides names).
+    pub law: Option<Law>,
+    /// Impulses to use instead of `/impulse` / inference.
+    pub impulses: Option<Vec<Impulse>>,
+    /// Joint to plot (default: the first one seen).
+    pub joint: Option<String>,
+}
+
+/// The default plant for a joint name.
+pub fn default_plant(joint: &str) -> Result<Plant> {
+    match joint {
+        msgs::joints::ANKLE => plant_of(&ScenarioConfig::Ankle(AnkleConfig::default())),
+        msgs::joints::HIP => plant_of(&ScenarioConfig::FallingBody(FallingBodyConfig::default())),
+        other => Err(LabError::input(format!(
+            "unknown joint '{other}': pass --scenario ankle|falling_body"
+        ))),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite() && *x > 0.0);
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+impl Bag {
+    /// Reduce to a [`Trace`] (see the module docs).
+    pub fn to_trace(&self, opt: &TraceOptions) -> Result<Trace> {
+        let joint = match &opt.joint {
+            Some(j) => j.clone(),
+            None => self
+                .joint_states
+                .first()
+                .map(|m| m.joint.clone())
+                .ok_or_else(|| {
+                    LabError::input(format!(
+                        "bag {} has no /joint_states messages",
+                        self.path.display()
+                    ))
+                })?,
+        };
+        let mut js: Vec<&JointStateMsg> =
+            self.joint_states.iter().filter(|m| m.joint == joint).collect();
+        if js.is_empty() {
+            return Err(LabError::input(format!(
+                "bag {} has no /joint_states for joint '{joint}'",
+                self.path.display()
+            )));
+        }
+        // By stamp; duplicates (lockstep retries) keep the last logged.
+        js.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.log_ns.cmp(&b.log_ns)));
+        let mut uniq: Vec<&JointStateMsg> = Vec::with_capacity(js.len());
+        for m in js {
+            match uniq.last_mut() {
+                Some(last) if (last.t_s - m.t_s).abs() < 1e-9 => *last = m,
+                _ => uniq.push(m),
+            }
+        }
+        let period_s = median(uniq.windows(2).map(|w| w[1].t_s - w[0].t_s).collect())
+            .unwrap_or(1.0 / 30.0);
+        let plant = match opt.plant {
+            Some(p) => p,
+            None => default_plant(&joint)?,
+        };
+        let tick = |t: f64| (t / period_s).round() as i64;
+        let samples: Vec<TraceSample> = uniq
+            .iter()
+            .enumerate()
+            .map(|(i, m)| TraceSample {
+                t_s: m.t_s,
+                theta_rad: m.position,
+                omega_rad_s: m.velocity,
+                torque_nm: uniq
+                    .get(i + 1)
+                    .filter(|n| tick(n.t_s) == tick(m.t_s) + 1)
+                    .map(|n| n.effort),
+                penetration_m: None,
+            })
+            .collect();
+        let end = samples.last().map_or(0.0, |s| s.t_s);
+        let start = samples.first().map_or(0.0, |s| s.t_s);
+
+        // In charge: each /active_controller at the first state logged at or after it.
+        let stamp_at_or_after = |log: u64| {
+            uniq.iter()
+                .filter(|m| m.log_ns >= log)
+                .map(|m| m.t_s)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut changes: Vec<(f64, String)> = Vec::new();
+        for a in &self.active {
+            let t = stamp_at_or_after(a.log_ns);
+            let t = if t.is_finite() { t.max(start) } else { end };
+            if changes.last().is_some_and(|c| c.1 == a.name) {
+                continue;
+            }
+            changes.push((t, a.name.clone()));
+        }
+        if changes.is_empty() {
+            changes.push((start, "unknown".to_string()));
+        }
+        changes[0].0 = changes[0].0.min(start);
+        let law_for = |name: &str| -> Option<Law> {
+            opt.law.or_else(|| {
+                opt.law_of
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map(|(_, l)| *l)
+                    .or_else(|| name.parse().ok())
+            })
+        };
+        let in_charge: Vec<Span> = changes
+            .iter()
+            .enumerate()
+            .map(|(i, (t, name))| Span {
+                from_s: *t,
+                to_s: changes.get(i + 1).map_or(end, |n| n.0),
+                name: name.clone(),
+                law: law_for(name),
+                params: opt.params,
+            })
+            .collect();
+
+        // Impulses.
+        let mut inferred = false;
+        let impulses: Vec<(f64, f64)> = if let Some(given) = &opt.impulses {
+            given
+                .iter()
+                .map(|i| (tick(i.at_s) as f64 * period_s, i.torque_nm))
+                .collect()
+        } else if !self.impulses.is_empty() {
+            self.impulses
+                .iter()
+                .map(|i| {
+                    let t = uniq
+                        .iter()
+                        .filter(|m| m.log_ns <= i.log_ns)
+                        .map(|m| m.t_s)
+                        .fold(start, f64::max);
+                    (t, i.torque[1])
+                })
+                .collect()
+        } else {
+            let found = infer_impulse(&samples, plant, period_s);
+            inferred = found.is_some();
+            found.into_iter().collect()
+        };
+        Ok(Trace {
+            source: self.path.display().to_string(),
+            joint,
+            period_s,
+            plant,
+            samples,
+            in_charge,
+            impulses,
+            impulses_inferred: inferred,
+            diverged: None,
+        })
+    }
+}
+
+/// The first departure from rest of a trace that starts at rest, and the impulse that explains
+/// it (see the module docs); `None` if the trace does not start at rest or never leaves it.
+pub fn infer_impulse(samples: &[TraceSample], plant: Plant, period_s: f64) -> Option<(f64, f64)> {
+    let first = samples.first()?;
+    let rest = |s: &TraceSample| s.theta_rad.abs() < 1e-9 && s.omega_rad_s.abs() < 1e-9;
+    if !rest(first) {
+        return None;
+    }
+    let d = plant.discretise(period_s).ok()?;
+    let i = samples.windows(2).position(|w| !rest(&w[1]))?;
+    let (s, n) = (samples[i], samples[i + 1]);
+    let u = s.torque_nm.unwrap_or(0.0);
+    let free = d.a[(1, 0)] * s.theta_rad + d.a[(1, 1)] * s.omega_rad_s + d.b[1] * u;
+    let imp = (n.omega_rad_s - free) / d.b[1];
+    Some((s.t_s, imp))
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    use msgs::{Header, Time, Vector3, Wrench};
+
+    /// Write a small rosbag2-layout bag: `dir/<name>_0.mcap` + `metadata.yaml`.
+    pub(crate) fn write_bag(
+        dir: &Path,
+        states: &[(f64, f64, f64, f64)],
+        active: &[(usize, &str)],
+        impulse: Option<(usize, f64)>,
+    ) {
+        std::fs::create_dir_all(dir).unwrap();
+        let name = dir.file_name().unwrap().to_string_lossy().to_string();
+        let file = std::fs::File::create(dir.join(format!("{name}_0.mcap"))).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .create(std::io::BufWriter::new(file))
+            .unwrap();
+        let mut chan = |topic: &str, ty: &str| {
+            let schema = msgs::definitions::ros2msg_schema(ty).unwrap();
+            let sid = w.add_schema(ty, "ros2msg", schema.as_bytes()).unwrap();
+            let mut meta = BTreeMap::new();
+            meta.insert("offered_qos_profiles".to_string(), String::new());
+            w.add_channel(sid, topic, "cdr", &meta).unwrap()
+        };
+        let js = chan("/joint_states", "sensor_msgs/msg/JointState");
+        let ac = chan("/active_controller", "std_msgs/msg/String");
+        let im = chan("/impulse", "geometry_msgs/msg/WrenchStamped");
+        let mut seq = 0u32;
+        let mut put = |w: &mut mcap::Writer<_>, ch: u16, log: u64, data: Vec<u8>| {
+            seq += 1;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: seq,
+                    log_time: log,
+                    publish_time: log,
+                },
+                &data,
+            )
+            .unwrap();
+        };
+        for (i, &(t, th, om, eff)) in states.iter().enumerate() {
+            let log = 1_000_000_000 + i as u64 * 1000;
+            for (k, n) in active {
+                if *k == i {
+                    put(&mut w, ac, log - 10, msgs::cdr::encode(&StringMsg::new(*n)).unwrap());
+                }
+            }
+            let msg = JointState::single(
+                Header::new(Time::from_secs_f64(t).unwrap(), ""),
+                "ankle",
+                th,
+                om,
+                eff,
+            );
+            put(&mut w, js, log, msgs::cdr::encode(&msg).unwrap());
+            if let Some((k, tau)) = impulse {
+                if k == i {
+                    let m = WrenchStamped {
+                        header: Header::new(Time { sec: 0, nanosec: 0 }, "world"),
+                        wrench: Wrench {
+                            force: Vector3::new(0.0, 0.0, 0.0),
+                            torque: Vector3::new(0.0, tau, 0.0),
+                        },
+                    };
+                    put(&mut w, im, log + 10, msgs::cdr::encode(&m).unwrap());
+                }
+            }
+        }
+        w.finish().unwrap();
+        std::fs::write(dir.join("metadata.yaml"), "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n").unwrap();
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("lab_bag_{}_{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn reads_a_rosbag2_mcap_folder() {
+        let h = 1.0 / 30.0;
+        let states: Vec<(f64, f64, f64, f64)> = (0..10)
+            .map(|k| (k as f64 * h, 0.01 * k as f64, 0.3, -(k as f64)))
+            .collect();
+        let dir = tmp("rb");
+        write_bag(&dir, &states, &[(0, "open_loop"), (5, "gains")], Some((2, 1.5)));
+        let bag = read_bag(&dir).unwrap();
+        assert_eq!(bag.joint_states.len(), 10);
+        assert_eq!(bag.active.len(), 2);
+        assert_eq!(bag.impulses.len(), 1);
+        assert_eq!(bag.counts["/joint_states"], 10);
+        assert!(bag.warnings.is_empty(), "{:?}", bag.warnings);
+        let tr = bag.to_trace(&TraceOptions::default()).unwrap();
+        assert!((tr.period_s - h).abs() < 1e-9);
+        assert_eq!(tr.joint, "ankle");
+        assert_eq!(tr.in_charge.len(), 2);
+        assert_eq!(tr.in_charge[0].law, Some(Law::OpenLoop));
+        assert!((tr.in_charge[1].from_s - 5.0 * h).abs() < 1e-9);
+        assert_eq!(tr.impulses.len(), 1);
+        assert!((tr.impulses[0].0 - 2.0 * h).abs() < 1e-9);
+        assert_eq!(tr.impulses[0].1, 1.5);
+        // Torque over [t_k, t_k+h) is the effort of message k+1.
+        assert_eq!(tr.samples[3].torque_nm, Some(-4.0));
+        assert_eq!(tr.samples[9].torque_nm, None);
+        // Also readable as the file itself.
+        let file = dir.join(format!("{}_0.mcap", dir.file_name().unwrap().to_string_lossy()));
+        assert_eq!(read_bag(&file).unwrap().joint_states.len(), 10);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn missing_or_empty_bags_are_input_errors() {
+        let e = read_bag(Path::new("/nonexistent/bag")).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        let dir = tmp("empty");
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(read_bag(&dir).unwrap_err().to_string().contains("no .mcap"));
+        std::fs::write(dir.join("x.mcap"), b"not an mcap").unwrap();
+        assert_eq!(read_bag(&dir).unwrap_err().exit_code(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn infers_the_impulse_of_a_run() {
+        use crate::run::{run_in_process, RunSpec};
+        let spec = RunSpec {
+            impulses: vec![Impulse {
+                at_s: 0.5,
+                torque_nm: 2.0,
+            }],
+            ..RunSpec::new(
+                ScenarioConfig::Ankle(AnkleConfig {
+                    ground: false,
+                    ..AnkleConfig::default()
+                }),
+                Law::Gains,
+                0.0,
+                2.0,
+            )
+        };
+        let r = run_in_process(&spec).unwrap();
+        let tr = Trace::from_run(&r, "run", "ankle");
+        let (t, imp) = infer_impulse(&tr.samples, tr.plant, tr.period_s).unwrap();
+        assert!((t - 0.5).abs() < 1e-9, "{t}");
+        assert!((imp - 2.0).abs() < 0.05, "{imp}");
+    }
+}

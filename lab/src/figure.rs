@@ -1,0 +1,653 @@
+//! A small declarative figure model and its `plotters` renderer (PNG via the bitmap backend,
+//! SVG via the SVG backend).
+//!
+//! A [`Figure`] is a stack of [`Panel`]s sharing the x axis (time, s), each with line / dashed /
+//! step / point [`Series`], shaded vertical [`Band`]s ("controller in charge") and a legend, plus
+//! caption lines under the plot (used for the ODE − theory RMS / peak). Series are clipped to a
+//! panel's fixed y range when one is given (so a diverging open-loop theory does not squash the
+//! ODE trace). [`HeatMap`] draws the gain-sweep grid with a colour bar.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::{LabError, Result};
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Solid polyline.
+    Line,
+    /// Dashed polyline.
+    Dashed,
+    /// Zero-order hold: value `y_k` held over `[x_k, x_{k+1})`.
+    Step,
+    /// Markers only.
+    Points,
+}
+
+/// One data series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend label (empty: not in the legend).
+    pub label: String,
+    /// `(x, y)` points in x order.
+    pub points: Vec<(f64, f64)>,
+    /// Colour.
+    pub color: RGBColor,
+    /// Style.
+    pub style: Style,
+    /// Stroke width (px).
+    pub width: u32,
+}
+
+impl Series {
+    /// A series with width 2.
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor, style: Style) -> Self {
+        Series {
+            label: label.into(),
+            points,
+            color,
+            style,
+            width: 2,
+        }
+    }
+}
+
+/// A shaded x interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// Start x.
+    pub from: f64,
+    /// End x.
+    pub to: f64,
+    /// Label (legend, once per distinct label).
+    pub label: String,
+    /// Colour (drawn translucent).
+    pub color: RGBColor,
+}
+
+/// A horizontal reference line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HLine {
+    /// y value.
+    pub y: f64,
+    /// Legend label (empty: none).
+    pub label: String,
+    /// Colour.
+    pub color: RGBColor,
+}
+
+/// One chart of a figure.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Panel {
+    /// y axis label with units.
+    pub y_label: String,
+    /// Data.
+    pub series: Vec<Series>,
+    /// Shaded intervals.
+    pub bands: Vec<Band>,
+    /// Reference lines.
+    pub hlines: Vec<HLine>,
+    /// Fixed y range (series are clipped to it); `None` = fit the data.
+    pub y_range: Option<(f64, f64)>,
+    /// Relative height (default 1 when 0).
+    pub weight: u32,
+}
+
+/// A figure: panels stacked over a shared x axis, and caption lines.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// Title.
+    pub title: String,
+    /// x axis label with units.
+    pub x_label: String,
+    /// Fixed x range; `None` = fit the data.
+    pub x_range: Option<(f64, f64)>,
+    /// Panels, top to bottom.
+    pub panels: Vec<Panel>,
+    /// Caption lines printed under the plot.
+    pub caption: Vec<String>,
+    /// Size in px.
+    pub size: (u32, u32),
+}
+
+impl Figure {
+    /// An empty figure, 1200 × 800.
+    pub fn new(title: impl Into<String>, x_label: impl Into<String>) -> Self {
+        Figure {
+            title: title.into(),
+            x_label: x_label.into(),
+            x_range: None,
+            panels: Vec::new(),
+            caption: Vec::new(),
+            size: (1200, 800),
+        }
+    }
+}
+
+/// Colours used across the figures.
+pub mod colors {
+    use plotters::style::RGBColor;
+    /// ODE trace.
+    pub const ODE: RGBColor = RGBColor(31, 119, 180);
+    /// Theory.
+    pub const THEORY: RGBColor = RGBColor(214, 39, 40);
+    /// Torque.
+    pub const TORQUE: RGBColor = RGBColor(44, 160, 44);
+    /// Penetration.
+    pub const PENETRATION: RGBColor = RGBColor(148, 103, 189);
+    /// Extra series.
+    pub const EXTRA: [RGBColor; 6] = [
+        RGBColor(255, 127, 14),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    /// Shading of the controllers in charge, cycled.
+    pub const BANDS: [RGBColor; 5] = [
+        RGBColor(255, 187, 120),
+        RGBColor(152, 223, 138),
+        RGBColor(174, 199, 232),
+        RGBColor(197, 176, 213),
+        RGBColor(255, 152, 150),
+    ];
+}
+
+fn finite_range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let mut r: Option<(f64, f64)> = None;
+    for v in vals.filter(|v| v.is_finite()) {
+        r = Some(match r {
+            None => (v, v),
+            Some((a, b)) => (a.min(v), b.max(v)),
+        });
+    }
+    r
+}
+
+fn pad((a, b): (f64, f64)) -> (f64, f64) {
+    let span = b - a;
+    if span.abs() < 1e-300 {
+        let d = if a.abs() > 0.0 { a.abs() * 0.1 } else { 1.0 };
+        (a - d, b + d)
+    } else {
+        (a - 0.05 * span, b + 0.05 * span)
+    }
+}
+
+/// Step transform: each `(x_k, y_k)` held until `x_{k+1}`.
+fn steps(p: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(p.len() * 2);
+    for (i, &(x, y)) in p.iter().enumerate() {
+        out.push((x, y));
+        if let Some(&(nx, _)) = p.get(i + 1) {
+            out.push((nx, y));
+        }
+    }
+    out
+}
+
+/// Split a polyline into the pieces inside `[lo, hi]` (interpolating the crossings); non-finite
+/// points break the line.
+pub fn clip(p: &[(f64, f64)], lo: f64, hi: f64) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let inside = |y: f64| y.is_finite() && y >= lo && y <= hi;
+    let cross = |a: (f64, f64), b: (f64, f64), y: f64| {
+        let f = (y - a.1) / (b.1 - a.1);
+        (a.0 + f * (b.0 - a.0), y)
+    };
+    for (i, &pt) in p.iter().enumerate() {
+        let prev = if i > 0 { Some(p[i - 1]) } else { None };
+        match (prev, inside(pt.1)) {
+            (_, true) => {
+                if let Some(q) = prev {
+                    if !inside(q.1) && q.1.is_finite() {
+                        let y = if q.1 > hi { hi } else { lo };
+                        cur.push(cross(q, pt, y));
+                    }
+                }
+                cur.push(pt);
+            }
+            (Some(q), false) => {
+                if inside(q.1) && pt.1.is_finite() {
+                    let y = if pt.1 > hi { hi } else { lo };
+                    cur.push(cross(q, pt, y));
+                }
+                if !cur.is_empty() {
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+            (None, false) => {}
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+fn perr<E: std::fmt::Debug>(e: E) -> LabError {
+    LabError::Plot(format!("{e:?}"))
+}
+
+fn draw_figure<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(perr)?;
+    let (w, h) = root.dim_in_pixel();
+    let cap_h = (fig.caption.len() as u32) * 22 + if fig.caption.is_empty() { 0 } else { 12 };
+    let (plot_area, cap_area) = root.split_vertically(h.saturating_sub(cap_h).max(100));
+    let plot_area = plot_area
+        .titled(&fig.title, ("sans-serif", 26))
+        .map_err(perr)?;
+    // Caption.
+    for (i, line) in fig.caption.iter().enumerate() {
+        cap_area
+            .draw_text(
+                line,
+                &TextStyle::from(("sans-serif", 17)).color(&BLACK),
+                (20, 6 + 22 * i as i32),
+            )
+            .map_err(perr)?;
+    }
+    let x_range = fig
+        .x_range
+        .or_else(|| {
+            finite_range(
+                fig.panels
+                    .iter()
+                    .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0))),
+            )
+        })
+        .unwrap_or((0.0, 1.0));
+    let x_range = if x_range.1 > x_range.0 {
+        x_range
+    } else {
+        pad(x_range)
+    };
+    let weights: Vec<u32> = fig.panels.iter().map(|p| p.weight.max(1)).collect();
+    let total: u32 = weights.iter().sum::<u32>().max(1);
+    let (_, ph) = plot_area.dim_in_pixel();
+    let mut rest = plot_area;
+    let n = fig.panels.len();
+    for (i, panel) in fig.panels.iter().enumerate() {
+        let area = if i + 1 == n {
+            rest.clone()
+        } else {
+            let hh = ph * weights[i] / total;
+            let (a, b) = rest.split_vertically(hh);
+            rest = b;
+            a
+        };
+        let last = i + 1 == n;
+        let y_range = panel
+            .y_range
+            .or_else(|| {
+                finite_range(
+                    panel
+                        .series
+                        .iter()
+                        .flat_map(|s| s.points.iter().map(|q| q.1))
+                        .chain(panel.hlines.iter().map(|l| l.y)),
+                )
+                .map(pad)
+            })
+            .unwrap_or((-1.0, 1.0));
+        let y_range = if y_range.1 > y_range.0 {
+            y_range
+        } else {
+            pad(y_range)
+        };
+        let mut chart = ChartBuilder::on(&area)
+            .margin(8)
+            .margin_right(24)
+            .x_label_area_size(if last { 45 } else { 25 })
+            .y_label_area_size(85)
+            .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
+            .map_err(perr)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc(panel.y_label.as_str())
+            .label_style(("sans-serif", 15))
+            .axis_desc_style(("sans-serif", 17))
+            .light_line_style(WHITE.mix(0.0));
+        if last {
+            mesh.x_desc(fig.x_label.as_str());
+        }
+        mesh.draw().map_err(perr)?;
+        let mut seen: Vec<String> = Vec::new();
+        for b in &panel.bands {
+            let c = b.color;
+            let fill = c.mix(0.35).filled();
+            let r = chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (b.from.max(x_range.0), y_range.0),
+                        (b.to.min(x_range.1), y_range.1),
+                    ],
+                    fill,
+                )))
+                .map_err(perr)?;
+            if !b.label.is_empty() && !seen.contains(&b.label) {
+                seen.push(b.label.clone());
+                r.label(b.label.as_str()).legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.mix(0.5).filled())
+                });
+            }
+        }
+        for l in &panel.hlines {
+            let c = l.color;
+            let r = chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(x_range.0, l.y), (x_range.1, l.y)],
+                    6,
+                    4,
+                    c.stroke_width(1),
+                ))
+                .map_err(perr)?;
+            if !l.label.is_empty() {
+                r.label(l.label.as_str()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(1))
+                });
+            }
+        }
+        for s in &panel.series {
+            let pts = if s.style == Style::Step {
+                steps(&s.points)
+            } else {
+                s.points.clone()
+            };
+            let pieces = clip(&pts, y_range.0, y_range.1);
+            let style = s.color.stroke_width(s.width);
+            let mut labelled = s.label.is_empty();
+            let c = s.color;
+            let w = s.width;
+            let st = s.style;
+            for piece in pieces {
+                let anno = match s.style {
+                    Style::Line | Style::Step => {
+                        chart.draw_series(LineSeries::new(piece, style)).map_err(perr)?
+                    }
+                    Style::Dashed => chart
+                        .draw_series(DashedLineSeries::new(piece, 8, 5, style))
+                        .map_err(perr)?,
+                    Style::Points => chart
+                        .draw_series(
+                            piece
+                                .into_iter()
+                                .map(|p| Circle::new(p, 3, c.filled())),
+                        )
+                        .map_err(perr)?,
+                };
+                if !labelled {
+                    labelled = true;
+                    anno.label(s.label.as_str()).legend(move |(x, y)| {
+                        if st == Style::Points {
+                            PathElement::new(vec![(x + 8, y), (x + 12, y)], c.stroke_width(6))
+                        } else {
+                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(w))
+                        }
+                    });
+                }
+            }
+        }
+        let has_legend = panel.series.iter().any(|s| !s.label.is_empty())
+            || panel.bands.iter().any(|b| !b.label.is_empty())
+            || panel.hlines.iter().any(|l| !l.label.is_empty());
+        if has_legend {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.5))
+                .label_font(("sans-serif", 15))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(perr)?;
+        }
+    }
+    let _ = w;
+    Ok(())
+}
+
+fn ensure_parent(path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(crate::io_err(format!("create {}", dir.display())))?;
+    }
+    Ok(())
+}
+
+/// Render `fig` to a PNG at `png`, and to an SVG at `svg` when given.
+pub fn render(fig: &Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
+    ensure_parent(png)?;
+    {
+        let root = BitMapBackend::new(png, fig.size).into_drawing_area();
+        draw_figure(&root, fig)?;
+        root.present().map_err(perr)?;
+    }
+    if let Some(svg) = svg {
+        ensure_parent(svg)?;
+        let root = SVGBackend::new(svg, fig.size).into_drawing_area();
+        draw_figure(&root, fig)?;
+        root.present().map_err(perr)?;
+    }
+    Ok(())
+}
+
+/// A grid of values over `xs × ys` (cell centres), e.g. settle time over K₁ × K₂.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeatMap {
+    /// Title.
+    pub title: String,
+    /// x label with units.
+    pub x_label: String,
+    /// y label with units.
+    pub y_label: String,
+    /// Colour-bar label with units.
+    pub value_label: String,
+    /// Cell centres along x (ascending).
+    pub xs: Vec<f64>,
+    /// Cell centres along y (ascending).
+    pub ys: Vec<f64>,
+    /// `values[iy][ix]`; `None` = no value (drawn grey with a cross: unstable / diverged).
+    pub values: Vec<Vec<Option<f64>>>,
+    /// Colour on a log10 scale.
+    pub log: bool,
+    /// Points to mark `(x, y, label)` (e.g. the paper's K).
+    pub marks: Vec<(f64, f64, String)>,
+    /// Caption lines.
+    pub caption: Vec<String>,
+    /// Size in px.
+    pub size: (u32, u32),
+}
+
+/// A viridis-like colour for `f ∈ [0, 1]`.
+pub fn colormap(f: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let f = if f.is_finite() { f.clamp(0.0, 1.0) } else { 0.0 };
+    let x = f * (STOPS.len() - 1) as f64;
+    let i = (x.floor() as usize).min(STOPS.len() - 2);
+    let t = x - i as f64;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    let mix = |p: f64, q: f64| (p + t * (q - p)).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+fn edges(c: &[f64]) -> Vec<f64> {
+    match c.len() {
+        0 => vec![0.0, 1.0],
+        1 => vec![c[0] - 0.5 * c[0].abs().max(1.0), c[0] + 0.5 * c[0].abs().max(1.0)],
+        n => {
+            let mut e = Vec::with_capacity(n + 1);
+            e.push(c[0] - (c[1] - c[0]) / 2.0);
+            for i in 0..n - 1 {
+                e.push((c[i] + c[i + 1]) / 2.0);
+            }
+            e.push(c[n - 1] + (c[n - 1] - c[n - 2]) / 2.0);
+            e
+        }
+    }
+}
+
+fn draw_heatmap<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, hm: &HeatMap) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(perr)?;
+    let (w, h) = root.dim_in_pixel();
+    let cap_h = (hm.caption.len() as u32) * 22 + if hm.caption.is_empty() { 0 } else { 12 };
+    let (top, cap_area) = root.split_vertically(h.saturating_sub(cap_h).max(100));
+    for (i, line) in hm.caption.iter().enumerate() {
+        cap_area
+            .draw_text(
+                line,
+                &TextStyle::from(("sans-serif", 17)).color(&BLACK),
+                (20, 6 + 22 * i as i32),
+            )
+            .map_err(perr)?;
+    }
+    let top = top.titled(&hm.title, ("sans-serif", 24)).map_err(perr)?;
+    let (main, bar) = top.split_horizontally(w.saturating_sub(150));
+    let xe = edges(&hm.xs);
+    let ye = edges(&hm.ys);
+    let tf = |v: f64| if hm.log { v.max(1e-300).log10() } else { v };
+    let vr = finite_range(hm.values.iter().flatten().flatten().map(|v| tf(*v)))
+        .unwrap_or((0.0, 1.0));
+    let vr = if vr.1 > vr.0 { vr } else { pad(vr) };
+    let norm = |v: f64| (tf(v) - vr.0) / (vr.1 - vr.0);
+    let mut chart = ChartBuilder::on(&main)
+        .margin(10)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xe[0]..xe[xe.len() - 1], ye[0]..ye[ye.len() - 1])
+        .map_err(perr)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(hm.x_label.as_str())
+        .y_desc(hm.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()
+        .map_err(perr)?;
+    let mut cells = Vec::new();
+    let mut crosses = Vec::new();
+    for (iy, row) in hm.values.iter().enumerate().take(hm.ys.len()) {
+        for (ix, v) in row.iter().enumerate().take(hm.xs.len()) {
+            let r = [(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])];
+            match v {
+                Some(v) if v.is_finite() => {
+                    cells.push(Rectangle::new(r, colormap(norm(*v)).filled()))
+                }
+                _ => {
+                    cells.push(Rectangle::new(r, RGBColor(200, 200, 200).filled()));
+                    crosses.push((hm.xs[ix], hm.ys[iy]));
+                }
+            }
+        }
+    }
+    chart.draw_series(cells).map_err(perr)?;
+    chart
+        .draw_series(crosses.into_iter().map(|p| Cross::new(p, 5, BLACK.stroke_width(1))))
+        .map_err(perr)?;
+    for (x, y, label) in &hm.marks {
+        chart
+            .draw_series(std::iter::once(Circle::new((*x, *y), 7, RED.stroke_width(3))))
+            .map_err(perr)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (*x, *y),
+                TextStyle::from(("sans-serif", 16)).color(&RED),
+            )))
+            .map_err(perr)?;
+    }
+    // Colour bar.
+    let mut cb = ChartBuilder::on(&bar)
+        .margin(10)
+        .margin_top(30)
+        .x_label_area_size(50)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..1.0, vr.0..vr.1)
+        .map_err(perr)?;
+    let desc = if hm.log {
+        format!("log10 {}", hm.value_label)
+    } else {
+        hm.value_label.clone()
+    };
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(desc.as_str())
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .draw()
+        .map_err(perr)?;
+    let nseg = 100;
+    cb.draw_series((0..nseg).map(|i| {
+        let a = vr.0 + (vr.1 - vr.0) * i as f64 / nseg as f64;
+        let b = vr.0 + (vr.1 - vr.0) * (i + 1) as f64 / nseg as f64;
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            colormap((i as f64 + 0.5) / nseg as f64).filled(),
+        )
+    }))
+    .map_err(perr)?;
+    Ok(())
+}
+
+/// Render a heat map to PNG (and SVG).
+pub fn render_heatmap(hm: &HeatMap, png: &Path, svg: Option<&Path>) -> Result<()> {
+    ensure_parent(png)?;
+    {
+        let root = BitMapBackend::new(png, hm.size).into_drawing_area();
+        draw_heatmap(&root, hm)?;
+        root.present().map_err(perr)?;
+    }
+    if let Some(svg) = svg {
+        ensure_parent(svg)?;
+        let root = SVGBackend::new(svg, hm.size).into_drawing_area();
+        draw_heatmap(&root, hm)?;
+        root.present().map_err(perr)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clip_splits_and_interpolates() {
+        let p = [(0.0, 0.0), (1.0, 2.0), (2.0, 0.0), (3.0, f64::NAN), (4.0, 0.5)];
+        let c = clip(&p, -1.0, 1.0);
+        assert_eq!(c.len(), 3);
+        assert_eq!(c[0], vec![(0.0, 0.0), (0.5, 1.0)]);
+        assert_eq!(c[1], vec![(1.5, 1.0), (2.0, 0.0)]);
+        assert_eq!(c[2], vec![(4.0, 0.5)]);
+    }
+
+    #[test]
+    fn steps_hold_values() {
+        assert_eq!(
+            steps(&[(0.0, 1.0), (1.0, 2.0)]),
+            vec![(0.0, 1.0), (1.0, 1.0), (1.0, 2.0)]
+        );
+    }
+
+    #[test]
+    fn colormap_ends() {
+        assert_eq!(colormap(0.0), RGBColor(68, 1, 84));
+        assert_eq!(colormap(1.0), RGBColor(253, 231, 37));
+        assert_eq!(colormap(f64::NAN), RGBColor(68, 1, 84));
+    }
+}

@@ -1,0 +1,254 @@
+//! The `plot` command's logic: a [`Trace`] (from a bag or an in-process run) → a figure with
+//! θ(t) from ODE, the discrete-theory overlay, the applied torque, the controller in charge
+//! shaded, the penetration when there was ground contact, and the deviation ODE − theory (RMS,
+//! peak) in the caption; plus the text summary.
+
+use std::path::Path;
+
+use plotters::style::RGBColor;
+
+use crate::analysis::{metrics, overlays, summary, total_deviation, Metrics, Overlay, Trace};
+use crate::figure::{colors, render, Band, Figure, HLine, Panel, Series, Style};
+use crate::Result;
+
+/// Options of [`trace_figure`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    /// Title (default: derived from the trace).
+    pub title: Option<String>,
+    /// Settle threshold (rad), drawn as a ±band.
+    pub settle_rad: f64,
+    /// Fixed θ range (rad).
+    pub theta_range: Option<(f64, f64)>,
+    /// Image size (px).
+    pub size: (u32, u32),
+}
+
+impl Default for PlotOptions {
+    fn default() -> Self {
+        PlotOptions {
+            title: None,
+            settle_rad: crate::analysis::SETTLE_RAD,
+            theta_range: None,
+            size: (1200, 860),
+        }
+    }
+}
+
+/// Shaded spans of the controllers in charge.
+pub fn bands(trace: &Trace) -> Vec<Band> {
+    let mut names: Vec<&str> = Vec::new();
+    trace
+        .in_charge
+        .iter()
+        .map(|s| {
+            let idx = names.iter().position(|n| *n == s.name).unwrap_or_else(|| {
+                names.push(&s.name);
+                names.len() - 1
+            });
+            Band {
+                from: s.from_s,
+                to: s.to_s,
+                label: format!("{} in charge", s.name),
+                color: colors::BANDS[idx % colors::BANDS.len()],
+            }
+        })
+        .collect()
+}
+
+/// A θ range that shows the ODE trace and the theory, unless the theory runs away (then the
+/// theory is clipped to a range around the ODE trace).
+pub fn theta_range(ode: &[(f64, f64)], theory: &[(f64, f64)]) -> (f64, f64) {
+    let range = |p: &[(f64, f64)]| {
+        p.iter()
+            .map(|q| q.1)
+            .filter(|v| v.is_finite())
+            .fold(None, |r: Option<(f64, f64)>, v| {
+                Some(r.map_or((v, v), |(a, b)| (a.min(v), b.max(v))))
+            })
+    };
+    let r = range(ode).unwrap_or((-1.0, 1.0));
+    let span = (r.1 - r.0).max(1e-6);
+    let (lo, hi) = match range(theory) {
+        Some(t) if t.0 >= r.0 - 1.0 * span && t.1 <= r.1 + 1.0 * span => (r.0.min(t.0), r.1.max(t.1)),
+        _ => (r.0 - 0.3 * span, r.1 + 0.3 * span),
+    };
+    let s = (hi - lo).max(1e-6);
+    (lo - 0.06 * s, hi + 0.06 * s)
+}
+
+/// The figure of a trace with its overlays and metrics.
+pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOptions) -> Figure {
+    let title = opt.title.clone().unwrap_or_else(|| {
+        format!(
+            "{} — joint '{}', {:.0} Hz",
+            trace.source,
+            trace.joint,
+            1.0 / trace.period_s
+        )
+    });
+    let mut fig = Figure::new(title, "sim time t (s)");
+    fig.size = opt.size;
+    let ode: Vec<(f64, f64)> = trace.samples.iter().map(|s| (s.t_s, s.theta_rad)).collect();
+    let all_theory: Vec<(f64, f64)> = ov.iter().flat_map(|o| o.points.iter().copied()).collect();
+    let bands = bands(trace);
+    let mut theta = Panel {
+        y_label: "θ (rad)".into(),
+        bands: bands.clone(),
+        y_range: Some(opt.theta_range.unwrap_or_else(|| theta_range(&ode, &all_theory))),
+        weight: 3,
+        ..Panel::default()
+    };
+    theta.hlines.push(HLine {
+        y: opt.settle_rad,
+        label: format!("±{} rad settle band", opt.settle_rad),
+        color: RGBColor(120, 120, 120),
+    });
+    theta.hlines.push(HLine {
+        y: -opt.settle_rad,
+        label: String::new(),
+        color: RGBColor(120, 120, 120),
+    });
+    theta
+        .series
+        .push(Series::new("θ ODE", ode, colors::ODE, Style::Line));
+    for (i, o) in ov.iter().enumerate() {
+        let label = if i == 0 || ov[i - 1].law != o.law {
+            format!("θ theory (ZOH, {} from the impulse)", o.law)
+        } else {
+            String::new()
+        };
+        theta
+            .series
+            .push(Series::new(label, o.points.clone(), colors::THEORY, Style::Dashed));
+    }
+    fig.panels.push(theta);
+
+    let torque: Vec<(f64, f64)> = trace
+        .samples
+        .iter()
+        .filter_map(|s| s.torque_nm.map(|u| (s.t_s, u)))
+        .collect();
+    let mut tp = Panel {
+        y_label: "torque (N·m)".into(),
+        bands: bands.clone(),
+        weight: 2,
+        ..Panel::default()
+    };
+    if let Some(last) = trace.samples.last() {
+        let mut t = torque.clone();
+        if let Some(&(_, u)) = t.last() {
+            t.push((last.t_s, u));
+        }
+        tp.series
+            .push(Series::new("applied torque (held per tick)", t, colors::TORQUE, Style::Step));
+    }
+    if !trace.impulses.is_empty() {
+        let imp: Vec<(f64, f64)> = trace.impulses.iter().copied().collect();
+        tp.series.push(Series::new(
+            if trace.impulses_inferred {
+                "impulse (inferred)"
+            } else {
+                "impulse (one tick)"
+            },
+            imp,
+            colors::EXTRA[0],
+            Style::Points,
+        ));
+    }
+    fig.panels.push(tp);
+
+    let pen: Vec<(f64, f64)> = trace
+        .samples
+        .iter()
+        .filter_map(|s| s.penetration_m.map(|p| (s.t_s, p * 1000.0)))
+        .collect();
+    if pen.iter().any(|p| p.1 > 0.0) {
+        fig.panels.push(Panel {
+            y_label: "penetration (mm)".into(),
+            series: vec![Series::new(
+                "ground penetration",
+                pen,
+                colors::PENETRATION,
+                Style::Step,
+            )],
+            weight: 1,
+            ..Panel::default()
+        });
+    }
+
+    let d = total_deviation(ov);
+    if !ov.is_empty() {
+        fig.caption.push(format!(
+            "ODE − theory: RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s (over {} ticks).",
+            d.rms_rad, d.peak_rad, d.peak_t_s, d.ticks
+        ));
+    }
+    fig.caption.push(format!(
+        "peak |θ| {:.4} rad at t = {:.3} s; settle (|θ| < {} rad): {}; stable: {}.",
+        m.peak_abs_theta_rad,
+        m.peak_t_s,
+        m.settle_rad,
+        m.settle_time_s
+            .map_or("not settled".to_string(), |t| format!("{t:.3} s after the impulse")),
+        if m.stable { "yes" } else { "no" }
+    ));
+    fig
+}
+
+
+/// Analyse `trace`, render it to `png` (and `svg`), and return the text summary.
+pub fn plot_trace(trace: &Trace, png: &Path, svg: Option<&Path>, opt: &PlotOptions) -> Result<String> {
+    let m = metrics(trace, opt.settle_rad);
+    let (ov, notes) = overlays(trace);
+    let fig = trace_figure(trace, &ov, &m, opt);
+    render(&fig, png, svg)?;
+    let mut s = summary(trace, &m, &ov, &notes);
+    s.push_str(&format!("  figure:       {}", png.display()));
+    if let Some(svg) = svg {
+        s.push_str(&format!(" and {}", svg.display()));
+    }
+    s.push('\n');
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::{run_in_process, RunSpec};
+    use control::law::Law;
+    use sim_core::{AnkleConfig, ScenarioConfig};
+
+    #[test]
+    fn plot_of_a_run_writes_png_and_svg() {
+        let spec = RunSpec::new(
+            ScenarioConfig::Ankle(AnkleConfig::default()),
+            Law::Gains,
+            5.0,
+            3.0,
+        );
+        let r = run_in_process(&spec).unwrap();
+        let tr = Trace::from_run(&r, "test run", "ankle");
+        let dir = std::env::temp_dir().join(format!("lab_plot_{}", std::process::id()));
+        let png = dir.join("p.png");
+        let svg = dir.join("p.svg");
+        let s = plot_trace(&tr, &png, Some(&svg), &PlotOptions::default()).unwrap();
+        let bytes = std::fs::read(&png).unwrap();
+        assert!(bytes.len() > 10_000, "{}", bytes.len());
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let svg_text = std::fs::read_to_string(&svg).unwrap();
+        assert!(svg_text.contains("<svg") && svg_text.contains("θ (rad)"));
+        assert!(s.contains("peak |θ|") && s.contains("theory:") && s.contains("gains"), "{s}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn runaway_theory_is_clipped_to_the_ode_range() {
+        let ode = [(0.0, 0.0), (1.0, 1.5)];
+        let th = [(0.0, 0.0), (1.0, 1e6)];
+        let (lo, hi) = theta_range(&ode, &th);
+        assert!(lo < 0.0 && hi < 3.0, "{lo} {hi}");
+        let (lo, hi) = theta_range(&ode, &[(0.0, 0.0), (1.0, 1.6)]);
+        assert!(lo < 0.0 && hi > 1.6);
+    }
+}

@@ -1,0 +1,623 @@
+//! The in-process lockstep runner.
+//!
+//! # Semantics (identical to `sim_node --mode lockstep` with `controller_node`, no delay)
+//! For each tick `k = 0, 1, …, N−1` (`N = round(duration / h)`):
+//! 1. the law in charge answers state `k` (`θ[k]`, `θ̇[k]`, stamp `k·h`) with a command;
+//! 2. the scenario advances one control period with that command held for the whole tick and
+//!    the impulses scheduled for tick `k` (`round(T / h) == k`, the sim's `--impulse-at T:TORQUE`
+//!    rule) added as a torque about the joint axis during that tick only;
+//! 3. the resulting state is state `k + 1`.
+//!
+//! Controller switches (`Switch`) take effect at the tick `round(T / h)`: the old law is
+//! deactivated, the new one activated with the current state (bumpless) and answers that tick.
+//!
+//! A run stops early, flagged [`RunResult::diverged`], when a law fails (non-finite command),
+//! a torque exceeds [`sim_core::MAX_ABS_TORQUE_NM`], the scenario refuses a tick, or `|θ|`
+//! exceeds [`RunSpec::divergence_rad`].
+//!
+//! [`run_many`] runs specs in parallel: `threads` scoped worker threads pull indices from a
+//! shared counter and each builds its own [`Scenario`] (ODE worlds are per thread; `Scenario`
+//! is `Send`). Results come back in spec order.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use control::law::{build, Command, Law, LawParams, State};
+use control::model::Plant as CtlPlant;
+use sim_core::{Actuation, Scenario, ScenarioConfig, TickInput, MAX_ABS_TORQUE_NM};
+
+use crate::{LabError, Result};
+
+/// An impulse: a torque about the joint axis (N·m) held for the one tick that starts at
+/// `at_s` (rounded to the nearest tick), like `sim_node --impulse-at T:TORQUE`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Impulse {
+    /// Sim time (s).
+    pub at_s: f64,
+    /// Torque about the joint axis (N·m).
+    pub torque_nm: f64,
+}
+
+/// A controller switch at sim time `at_s` (rounded to the nearest tick).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Switch {
+    /// Sim time (s).
+    pub at_s: f64,
+    /// The name shown as "in charge" (e.g. the law name, as `controller_node` names itself).
+    pub name: String,
+    /// The law.
+    pub law: Law,
+    /// Its parameters (`period_s` and `plant` are matched to the scenario, see [`matched`]).
+    pub params: LawParams,
+}
+
+/// One in-process run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunSpec {
+    /// The scenario (its `common.control_period_s` is the control period).
+    pub scenario: ScenarioConfig,
+    /// Name of the first controller in charge.
+    pub name: String,
+    /// The first law in charge.
+    pub law: Law,
+    /// Its parameters (`period_s` and `plant` are matched to the scenario, see [`matched`]).
+    pub params: LawParams,
+    /// Later controller switches (any order).
+    pub switches: Vec<Switch>,
+    /// Impulses (any order).
+    pub impulses: Vec<Impulse>,
+    /// Sim duration (s); `round(duration / h)` ticks are run.
+    pub duration_s: f64,
+    /// Stop (diverged) when `|θ|` exceeds this (rad). Default 100.
+    pub divergence_rad: f64,
+}
+
+impl RunSpec {
+    /// A run of `scenario` under `law` (default parameters, matched to the scenario) with one
+    /// impulse of `impulse_nm` at t = 0, for `duration_s`.
+    pub fn new(scenario: ScenarioConfig, law: Law, impulse_nm: f64, duration_s: f64) -> Self {
+        RunSpec {
+            scenario,
+            name: law.to_string(),
+            law,
+            params: LawParams::default(),
+            switches: Vec::new(),
+            impulses: vec![Impulse {
+                at_s: 0.0,
+                torque_nm: impulse_nm,
+            }],
+            duration_s,
+            divergence_rad: 100.0,
+        }
+    }
+
+    /// The same run with fixed gains `K` (law `gains`).
+    pub fn with_gains(mut self, k: [f64; 2]) -> Self {
+        self.law = Law::Gains;
+        self.name = Law::Gains.to_string();
+        self.params.k = k;
+        self
+    }
+
+    /// The control period h (s) of the scenario.
+    pub fn period_s(&self) -> f64 {
+        self.scenario.common().control_period_s
+    }
+
+    /// Number of ticks the run will take.
+    pub fn ticks(&self) -> u64 {
+        tick_of(self.duration_s, self.period_s())
+    }
+}
+
+/// Why a run stopped early.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Divergence {
+    /// The tick at which it stopped (the last sample is state `tick`).
+    pub tick: u64,
+    /// Human-readable reason.
+    pub reason: String,
+}
+
+/// One sample: state `k` and what was applied during tick `k` (same layout as
+/// [`control::theory::Sample`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct RunSample {
+    /// Tick index k.
+    pub tick: u64,
+    /// `k·h` (s).
+    pub t_s: f64,
+    /// θ[k] (rad).
+    pub theta_rad: f64,
+    /// θ̇[k] (rad/s).
+    pub omega_rad_s: f64,
+    /// Actuator torque about the joint during tick k (N·m, the sim's `applied_torque_nm`; for
+    /// the last sample, the command the law gives for it, not applied).
+    pub torque_nm: f64,
+    /// Impulse torque during tick k (N·m).
+    pub impulse_nm: f64,
+    /// Ground contact during tick k.
+    pub contact: bool,
+    /// Largest penetration during tick k (m).
+    pub penetration_m: f64,
+    /// Index into [`RunResult::controllers`] of the controller in charge at tick k.
+    pub controller: usize,
+}
+
+/// A controller that was in charge during a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct InCharge {
+    /// First tick in charge.
+    pub from_tick: u64,
+    /// Name.
+    pub name: String,
+    /// Law.
+    pub law: Law,
+    /// Parameters as used (matched to the scenario).
+    pub params: LawParams,
+}
+
+/// The outcome of [`run_in_process`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunResult {
+    /// Samples for ticks `0..=N` (fewer if diverged).
+    pub samples: Vec<RunSample>,
+    /// Control period h (s).
+    pub period_s: f64,
+    /// ODE substeps per tick.
+    pub substeps: u32,
+    /// The linear plant the scenario stands for (for theory).
+    pub plant: CtlPlant,
+    /// Who was in charge from which tick, in time order.
+    pub controllers: Vec<InCharge>,
+    /// Impulses as applied: (tick, torque N·m), in time order.
+    pub impulses: Vec<(u64, f64)>,
+    /// Set when the run stopped early.
+    pub diverged: Option<Divergence>,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+}
+
+impl RunResult {
+    /// Ticks actually simulated.
+    pub fn ticks_run(&self) -> u64 {
+        self.samples.len().saturating_sub(1) as u64
+    }
+}
+
+/// `round(t / h)` as a tick index (≥ 0), the sim's scheduling rule.
+pub fn tick_of(t_s: f64, period_s: f64) -> u64 {
+    (t_s / period_s).round().max(0.0) as u64
+}
+
+/// The control-side plant of a scenario (`sim_core::Plant` → `control::Plant`).
+pub fn plant_of(scenario: &ScenarioConfig) -> Result<CtlPlant> {
+    let s = Scenario::new(scenario)?;
+    Ok(match s.plant() {
+        sim_core::Plant::Ankle {
+            mass_kg,
+            length_m,
+            gravity_m_s2,
+        } => CtlPlant::Ankle {
+            mass_kg,
+            length_m,
+            gravity_m_s2,
+        },
+        sim_core::Plant::FallingBody { b } => CtlPlant::FallingBody { b },
+    })
+}
+
+/// `params` with `period_s` set to the scenario's control period and `plant` to the
+/// scenario's ideal plant — what a correctly configured `controller_node` uses.
+pub fn matched(params: &LawParams, period_s: f64, plant: CtlPlant) -> LawParams {
+    LawParams {
+        period_s,
+        plant,
+        ..*params
+    }
+}
+
+fn check_spec(spec: &RunSpec) -> Result<()> {
+    if !(spec.duration_s.is_finite() && spec.duration_s >= 0.0 && spec.duration_s <= 1e6) {
+        return Err(LabError::input(format!(
+            "duration must be in [0, 1e6] s, got {}",
+            spec.duration_s
+        )));
+    }
+    if !(spec.divergence_rad.is_finite() && spec.divergence_rad > 0.0) {
+        return Err(LabError::input(format!(
+            "divergence limit must be finite and > 0, got {}",
+            spec.divergence_rad
+        )));
+    }
+    for i in &spec.impulses {
+        if !(i.at_s.is_finite() && i.at_s >= 0.0 && i.torque_nm.is_finite()) {
+            return Err(LabError::input(format!(
+                "impulse {}:{} must have a finite time >= 0 and a finite torque",
+                i.at_s, i.torque_nm
+            )));
+        }
+        if i.torque_nm.abs() > MAX_ABS_TORQUE_NM {
+            return Err(LabError::input(format!(
+                "impulse torque {} exceeds {MAX_ABS_TORQUE_NM} N·m",
+                i.torque_nm
+            )));
+        }
+    }
+    for s in &spec.switches {
+        if !(s.at_s.is_finite() && s.at_s >= 0.0) {
+            return Err(LabError::input(format!(
+                "switch to {} must have a finite time >= 0, got {}",
+                s.name, s.at_s
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Run one spec in this thread (see the module docs for the exact semantics).
+pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
+    check_spec(spec)?;
+    let started = Instant::now();
+    let mut scenario = Scenario::new(&spec.scenario)?;
+    let h = spec.period_s();
+    let substeps = spec.scenario.common().substeps;
+    let plant = match scenario.plant() {
+        sim_core::Plant::Ankle {
+            mass_kg,
+            length_m,
+            gravity_m_s2,
+        } => CtlPlant::Ankle {
+            mass_kg,
+            length_m,
+            gravity_m_s2,
+        },
+        sim_core::Plant::FallingBody { b } => CtlPlant::FallingBody { b },
+    };
+    let n = spec.ticks();
+
+    // Controllers in charge, in time order (a switch at tick 0 replaces the first law).
+    let mut plan: Vec<InCharge> = vec![InCharge {
+        from_tick: 0,
+        name: spec.name.clone(),
+        law: spec.law,
+        params: matched(&spec.params, h, plant),
+    }];
+    let mut sw: Vec<&Switch> = spec.switches.iter().collect();
+    sw.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    for s in sw {
+        let t = tick_of(s.at_s, h);
+        let entry = InCharge {
+            from_tick: t,
+            name: s.name.clone(),
+            law: s.law,
+            params: matched(&s.params, h, plant),
+        };
+        if plan.last().is_some_and(|p| p.from_tick == t) {
+            *plan.last_mut().expect("non-empty") = entry;
+        } else {
+            plan.push(entry);
+        }
+    }
+    let mut laws = Vec::with_capacity(plan.len());
+    for p in &plan {
+        laws.push(build(p.law, &p.params)?);
+    }
+    let mut impulses: Vec<(u64, f64)> = spec
+        .impulses
+        .iter()
+        .map(|i| (tick_of(i.at_s, h), i.torque_nm))
+        .collect();
+    impulses.sort_by_key(|a| a.0);
+
+    let mut samples = Vec::with_capacity(n as usize + 1);
+    let mut current = 0usize;
+    let mut diverged = None;
+    let mut st = scenario.state();
+    let state_of = |o: &sim_core::TickOutput| State {
+        stamp_s: o.tick as f64 * h,
+        position_rad: o.theta_rad,
+        velocity_rad_s: o.omega_rad_s,
+    };
+    laws[0].activate(&state_of(&st));
+    for k in 0..=n {
+        while current + 1 < plan.len() && plan[current + 1].from_tick <= k {
+            laws[current].deactivate();
+            current += 1;
+            laws[current].activate(&state_of(&st));
+        }
+        let mut sample = RunSample {
+            tick: k,
+            t_s: k as f64 * h,
+            theta_rad: st.theta_rad,
+            omega_rad_s: st.omega_rad_s,
+            controller: current,
+            ..RunSample::default()
+        };
+        if !(st.theta_rad.is_finite() && st.theta_rad.abs() <= spec.divergence_rad) {
+            samples.push(sample);
+            diverged = Some(Divergence {
+                tick: k,
+                reason: format!(
+                    "|θ| = {:.3} rad exceeds {} rad",
+                    st.theta_rad.abs(),
+                    spec.divergence_rad
+                ),
+            });
+            break;
+        }
+        let cmd = match laws[current].update(&state_of(&st)) {
+            Ok(c) => c,
+            Err(e) => {
+                samples.push(sample);
+                diverged = Some(Divergence {
+                    tick: k,
+                    reason: format!("law {}: {e}", plan[current].name),
+                });
+                break;
+            }
+        };
+        let actuation = match cmd {
+            Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
+            Command::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            } => Actuation::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            },
+        };
+        if let Actuation::Torque { torque_nm } = actuation {
+            if torque_nm.abs() > MAX_ABS_TORQUE_NM {
+                sample.torque_nm = torque_nm;
+                samples.push(sample);
+                diverged = Some(Divergence {
+                    tick: k,
+                    reason: format!("torque {torque_nm:.3e} N·m exceeds the sim's limit"),
+                });
+                break;
+            }
+        }
+        if k == n {
+            sample.torque_nm = cmd.torque_nm().unwrap_or(0.0);
+            samples.push(sample);
+            break;
+        }
+        let imp: f64 = impulses
+            .iter()
+            .filter(|(t, _)| *t == k)
+            .map(|(_, v)| v)
+            .sum();
+        let axis = scenario.joint_axis_world();
+        let input = TickInput {
+            actuation,
+            impulse_torque_nm: [axis[0] * imp, axis[1] * imp, axis[2] * imp],
+        };
+        match scenario.tick(&input) {
+            Ok(out) => {
+                sample.torque_nm = out.applied_torque_nm;
+                sample.impulse_nm = imp;
+                sample.contact = out.contact;
+                sample.penetration_m = out.penetration_m;
+                samples.push(sample);
+                st = out;
+            }
+            Err(e) => {
+                samples.push(sample);
+                diverged = Some(Divergence {
+                    tick: k,
+                    reason: format!("sim refused tick {k}: {e}"),
+                });
+                break;
+            }
+        }
+    }
+    laws[current].deactivate();
+    impulses.retain(|(t, _)| *t < n.max(1));
+    Ok(RunResult {
+        samples,
+        period_s: h,
+        substeps,
+        plant,
+        controllers: plan,
+        impulses,
+        diverged,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Number of worker threads to use by default: the machine's available parallelism.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Run all `specs` on `threads` worker threads (0 = [`default_threads`]), each world in its own
+/// thread; `on_done(i)` is called (from a worker) after spec `i` finished. Results are in spec
+/// order.
+pub fn run_many<F>(specs: &[RunSpec], threads: usize, on_done: F) -> Vec<Result<RunResult>>
+where
+    F: Fn(usize) + Sync,
+{
+    let threads = if threads == 0 {
+        default_threads()
+    } else {
+        threads
+    }
+    .clamp(1, specs.len().max(1));
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<Result<RunResult>>>> =
+        Mutex::new((0..specs.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= specs.len() {
+                    break;
+                }
+                let r = run_in_process(&specs[i]);
+                out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                on_done(i);
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|r| r.expect("every index is taken exactly once"))
+        .collect()
+}
+
+/// Parse `T:TORQUE[,T:TORQUE…]` (the sim's `--impulse-at` syntax).
+pub fn parse_impulses(spec: &str) -> Result<Vec<Impulse>> {
+    let mut out = Vec::new();
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (t, v) = item
+            .split_once(':')
+            .ok_or_else(|| LabError::input(format!("impulse '{item}' is not T:TORQUE")))?;
+        let at_s: f64 = t.trim().parse().map_err(|_| {
+            LabError::input(format!("impulse '{item}': time '{t}' is not a number"))
+        })?;
+        let torque_nm: f64 = v.trim().parse().map_err(|_| {
+            LabError::input(format!("impulse '{item}': torque '{v}' is not a number"))
+        })?;
+        if !(at_s.is_finite() && at_s >= 0.0 && torque_nm.is_finite()) {
+            return Err(LabError::input(format!(
+                "impulse '{item}': time must be finite and >= 0, torque finite"
+            )));
+        }
+        out.push(Impulse { at_s, torque_nm });
+    }
+    Ok(out)
+}
+
+/// Parse `T:LAW[,T:LAW…]` controller switches (law parameters = `base`).
+pub fn parse_switches(spec: &str, base: &LawParams) -> Result<Vec<Switch>> {
+    let mut out = Vec::new();
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (t, l) = item
+            .split_once(':')
+            .ok_or_else(|| LabError::input(format!("switch '{item}' is not T:LAW")))?;
+        let at_s: f64 = t
+            .trim()
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| {
+                LabError::input(format!("switch '{item}': time '{t}' is not a number >= 0"))
+            })?;
+        let law: Law = l
+            .trim()
+            .parse()
+            .map_err(|e: control::ControlError| LabError::input(format!("switch '{item}': {e}")))?;
+        out.push(Switch {
+            at_s,
+            name: law.to_string(),
+            law,
+            params: *base,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_core::{AnkleConfig, FallingBodyConfig};
+
+    fn ankle(substeps: u32, ground: bool) -> ScenarioConfig {
+        let mut a = AnkleConfig {
+            ground,
+            ..AnkleConfig::default()
+        };
+        a.common.substeps = substeps;
+        ScenarioConfig::Ankle(a)
+    }
+
+    #[test]
+    fn sample_layout_and_impulse_tick() {
+        let spec = RunSpec {
+            impulses: vec![Impulse {
+                at_s: 0.1,
+                torque_nm: 2.0,
+            }],
+            ..RunSpec::new(ankle(1, false), Law::OpenLoop, 0.0, 0.5)
+        };
+        let r = run_in_process(&spec).unwrap();
+        assert_eq!(r.samples.len(), 16);
+        assert_eq!(r.impulses, vec![(3, 2.0)]);
+        assert_eq!(r.samples[3].impulse_nm, 2.0);
+        assert_eq!(r.samples[2].theta_rad, 0.0);
+        assert_eq!(r.samples[3].theta_rad, 0.0);
+        assert!(r.samples[4].theta_rad > 0.0);
+        assert!((r.samples[15].t_s - 0.5).abs() < 1e-12);
+        assert!(r.diverged.is_none());
+    }
+
+    #[test]
+    fn gains_law_torque_is_minus_k_x() {
+        let spec = RunSpec::new(ankle(10, false), Law::Gains, 1.0, 1.0).with_gains([320.0, 25.0]);
+        let r = run_in_process(&spec).unwrap();
+        for s in &r.samples[1..] {
+            let want = -(320.0 * s.theta_rad + 25.0 * s.omega_rad_s);
+            assert!((s.torque_nm - want).abs() < 1e-9, "{s:?}");
+        }
+    }
+
+    #[test]
+    fn switches_take_effect_at_their_tick() {
+        let base = LawParams::default();
+        let spec = RunSpec {
+            switches: parse_switches("0.5:gains", &base).unwrap(),
+            ..RunSpec::new(ankle(1, true), Law::OpenLoop, 0.5, 1.0)
+        };
+        let r = run_in_process(&spec).unwrap();
+        assert_eq!(r.controllers.len(), 2);
+        assert_eq!(r.controllers[1].from_tick, 15);
+        assert_eq!(r.samples[14].controller, 0);
+        assert_eq!(r.samples[14].torque_nm, 0.0);
+        assert_eq!(r.samples[15].controller, 1);
+        assert!(r.samples[15].torque_nm != 0.0);
+    }
+
+    #[test]
+    fn unstable_run_is_flagged_not_an_error() {
+        let spec =
+            RunSpec::new(ankle(1, false), Law::Gains, 1.0, 5.0).with_gains([-500.0, 0.0]);
+        let r = run_in_process(&spec).unwrap();
+        assert!(r.diverged.is_some(), "{:?}", r.samples.last());
+    }
+
+    #[test]
+    fn run_many_keeps_order_and_matches_serial() {
+        let specs: Vec<RunSpec> = (0..6)
+            .map(|i| {
+                RunSpec::new(
+                    ScenarioConfig::FallingBody(FallingBodyConfig::default()),
+                    Law::Gains,
+                    1.0,
+                    1.0,
+                )
+                .with_gains([10.0 + i as f64, 5.0])
+            })
+            .collect();
+        let par = run_many(&specs, 3, |_| {});
+        for (s, p) in specs.iter().zip(par) {
+            let serial = run_in_process(s).unwrap();
+            assert_eq!(serial.samples, p.unwrap().samples);
+        }
+    }
+
+    #[test]
+    fn parsers_name_the_bad_item() {
+        assert_eq!(parse_impulses("1:0.5, 0:2").unwrap().len(), 2);
+        for bad in ["1", "x:1", "1:y", "-1:1"] {
+            let e = parse_impulses(bad).unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+        let e = parse_switches("1:pid", &LawParams::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("pid"), "{e}");
+    }
+}

@@ -1,0 +1,98 @@
+//! Building a ros2-client [`Context`] that honours `ROS_DOMAIN_ID`.
+//!
+//! ros2-client 0.12's `Context::new()` always joins domain 0; these helpers read the variable
+//! like rcl does (unset or empty → 0) and validate it (0..=232, the range for which the RTPS
+//! port formula stays below 65535 on Linux). Use one context per node (or per process): two
+//! nodes in one context occasionally failed to match in our measurements.
+
+use ros2_client::{Context, ContextOptions};
+
+/// The largest domain id ROS 2 accepts on Linux.
+pub const MAX_DOMAIN_ID: u16 = 232;
+
+/// Why a context could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ContextError {
+    /// `ROS_DOMAIN_ID` is not an integer.
+    #[error("ROS_DOMAIN_ID={0:?} is not an integer (expected 0..=232)")]
+    NotANumber(String),
+    /// `ROS_DOMAIN_ID` (or the requested id) is out of range.
+    #[error("ROS domain id {0} is out of range (expected 0..=232)")]
+    OutOfRange(i64),
+    /// RustDDS could not create the participant.
+    #[error("could not create the DDS participant for domain {domain}: {source}")]
+    Dds {
+        /// The domain.
+        domain: u16,
+        /// The cause.
+        #[source]
+        source: ros2_client::CreateError,
+    },
+}
+
+/// Parse a `ROS_DOMAIN_ID` value (`None` or empty → 0).
+pub fn parse_domain_id(value: Option<&str>) -> Result<u16, ContextError> {
+    let Some(raw) = value else { return Ok(0) };
+    let trimmed = raw.trim();
+    if trimmed.is_empty() {
+        return Ok(0);
+    }
+    let id: i64 = trimmed
+        .parse()
+        .map_err(|_| ContextError::NotANumber(raw.to_string()))?;
+    if !(0..=i64::from(MAX_DOMAIN_ID)).contains(&id) {
+        return Err(ContextError::OutOfRange(id));
+    }
+    Ok(id as u16)
+}
+
+/// The domain id from the `ROS_DOMAIN_ID` environment variable (unset or empty → 0).
+pub fn domain_id_from_env() -> Result<u16, ContextError> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Ok(v) => parse_domain_id(Some(&v)),
+        Err(std::env::VarError::NotPresent) => Ok(0),
+        Err(std::env::VarError::NotUnicode(v)) => {
+            Err(ContextError::NotANumber(v.to_string_lossy().into_owned()))
+        }
+    }
+}
+
+/// A context on the given domain.
+pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
+    if domain > MAX_DOMAIN_ID {
+        return Err(ContextError::OutOfRange(i64::from(domain)));
+    }
+    Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|source| ContextError::Dds { domain, source })
+}
+
+/// A context on the domain named by `ROS_DOMAIN_ID`.
+pub fn ros_context() -> Result<Context, ContextError> {
+    ros_context_for_domain(domain_id_from_env()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_domain_ids() {
+        assert_eq!(parse_domain_id(None).unwrap(), 0);
+        assert_eq!(parse_domain_id(Some("")).unwrap(), 0);
+        assert_eq!(parse_domain_id(Some(" 42 ")).unwrap(), 42);
+        assert_eq!(parse_domain_id(Some("232")).unwrap(), 232);
+        assert!(matches!(
+            parse_domain_id(Some("233")),
+            Err(ContextError::OutOfRange(233))
+        ));
+        assert!(matches!(
+            parse_domain_id(Some("-1")),
+            Err(ContextError::OutOfRange(-1))
+        ));
+        assert!(matches!(
+            parse_domain_id(Some("abc")),
+            Err(ContextError::NotANumber(_))
+        ));
+        assert!(ros_context_for_domain(233).is_err());
+    }
+}

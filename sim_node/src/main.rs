@@ -1,0 +1,26 @@
+//! `sim_node` binary: parse flags, resolve the configuration, run.
+
+use clap::Parser;
+use sim_node::config::{Cli, SimConfig};
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,rustdds=error,ros2_client=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let cfg = match SimConfig::resolve(&cli) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("sim_node: error: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = sim_node::node::run(cfg) {
+        eprintln!("sim_node: error: {e:#}");
+        std::process::exit(1);
+    }
+}

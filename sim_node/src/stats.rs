@@ -1,0 +1,265 @@
+//! Lock-free run statistics shared between the tick loop (writer) and the
+//! diagnostics publisher (reader): counters and a fixed-bucket latency
+//! histogram. Recording is a couple of relaxed atomic adds: no allocation and
+//! no lock on the tick's path.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Histogram of durations in µs: 1 µs buckets below 1 ms, 10 µs buckets up to
+/// 10 ms, 1 ms buckets up to 10 s, then one overflow bucket. Quantiles are
+/// reported as the upper edge of their bucket (so within 1 µs below 1 ms);
+/// the maximum is exact.
+pub struct LatencyHistogram {
+    buckets: Vec<AtomicU64>,
+    count: AtomicU64,
+    max_us: AtomicU64,
+    sum_us: AtomicU64,
+}
+
+const FINE: u64 = 1_000; // 0..1000 µs, 1 µs wide
+const MID: u64 = 900; // 1..10 ms, 10 µs wide
+const COARSE: u64 = 9_990; // 10 ms..10 s, 1 ms wide
+const NBUCKETS: usize = (FINE + MID + COARSE + 1) as usize;
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            buckets: (0..NBUCKETS).map(|_| AtomicU64::new(0)).collect(),
+            count: AtomicU64::new(0),
+            max_us: AtomicU64::new(0),
+            sum_us: AtomicU64::new(0),
+        }
+    }
+}
+
+fn bucket_of(us: u64) -> usize {
+    if us < FINE {
+        us as usize
+    } else if us < 10_000 {
+        (FINE + (us - FINE) / 10) as usize
+    } else if us < 10_000_000 {
+        (FINE + MID + (us - 10_000) / 1_000) as usize
+    } else {
+        NBUCKETS - 1
+    }
+}
+
+fn upper_edge(b: usize) -> u64 {
+    let b = b as u64;
+    if b < FINE {
+        b + 1
+    } else if b < FINE + MID {
+        FINE + (b - FINE + 1) * 10
+    } else if b < FINE + MID + COARSE {
+        10_000 + (b - FINE - MID + 1) * 1_000
+    } else {
+        u64::MAX
+    }
+}
+
+/// A snapshot of the quantiles, µs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Quantiles {
+    pub count: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub p999_us: u64,
+    pub max_us: u64,
+    pub mean_us: f64,
+}
+
+impl LatencyHistogram {
+    pub fn record_us(&self, us: u64) {
+        self.buckets[bucket_of(us)].fetch_add(1, Ordering::Relaxed);
+        self.count.fetch_add(1, Ordering::Relaxed);
+        self.sum_us.fetch_add(us, Ordering::Relaxed);
+        self.max_us.fetch_max(us, Ordering::Relaxed);
+    }
+
+    pub fn quantiles(&self) -> Quantiles {
+        let counts: Vec<u64> = self
+            .buckets
+            .iter()
+            .map(|b| b.load(Ordering::Relaxed))
+            .collect();
+        let total: u64 = counts.iter().sum();
+        if total == 0 {
+            return Quantiles::default();
+        }
+        let max_us = self.max_us.load(Ordering::Relaxed);
+        let q = |p: f64| -> u64 {
+            let rank = ((p * total as f64).ceil() as u64).clamp(1, total);
+            let mut acc = 0;
+            for (i, c) in counts.iter().enumerate() {
+                acc += c;
+                if acc >= rank {
+                    return upper_edge(i).min(max_us);
+                }
+            }
+            max_us
+        };
+        Quantiles {
+            count: total,
+            p50_us: q(0.50),
+            p99_us: q(0.99),
+            p999_us: q(0.999),
+            max_us,
+            mean_us: self.sum_us.load(Ordering::Relaxed) as f64 / total as f64,
+        }
+    }
+}
+
+/// Why an incoming message was rejected (counted per reason in /diagnostics).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reject {
+    /// Could not be decoded (garbage on the wire).
+    Undecodable,
+    /// name/position/velocity/effort lengths do not fit the command.
+    BadLength,
+    /// NaN or ±∞ in a field that is applied.
+    NonFinite,
+    /// |torque| or |velocity| above the configured limit.
+    OutOfRange,
+    /// The joint named is not this sim's joint.
+    WrongJoint,
+    /// Empty frame_id: the sender cannot be identified.
+    NoSource,
+    /// More distinct sources than the registry keeps.
+    TooManySources,
+    /// Active controller's command for another tick (late, or from the future).
+    WrongStamp,
+    /// A second command from the active controller for the same tick.
+    Duplicate,
+}
+
+impl Reject {
+    pub const ALL: [Reject; 9] = [
+        Reject::Undecodable,
+        Reject::BadLength,
+        Reject::NonFinite,
+        Reject::OutOfRange,
+        Reject::WrongJoint,
+        Reject::NoSource,
+        Reject::TooManySources,
+        Reject::WrongStamp,
+        Reject::Duplicate,
+    ];
+
+    pub fn label(&self) -> &'static str {
+        match self {
+            Reject::Undecodable => "undecodable",
+            Reject::BadLength => "bad_length",
+            Reject::NonFinite => "non_finite",
+            Reject::OutOfRange => "out_of_range",
+            Reject::WrongJoint => "wrong_joint",
+            Reject::NoSource => "no_source",
+            Reject::TooManySources => "too_many_sources",
+            Reject::WrongStamp => "wrong_stamp",
+            Reject::Duplicate => "duplicate",
+        }
+    }
+}
+
+/// Counters of one run; all relaxed atomics (they are statistics, not
+/// synchronisation).
+#[derive(Default)]
+pub struct Stats {
+    pub ticks: AtomicU64,
+    pub overruns: AtomicU64,
+    pub stale_ticks: AtomicU64,
+    pub fallback_ticks: AtomicU64,
+    pub applied_commands: AtomicU64,
+    pub standby_commands: AtomicU64,
+    pub impulses_applied: AtomicU64,
+    pub lost_events: AtomicU64,
+    pub switches: AtomicU64,
+    /// Worst lateness of a tick start against its grid time, µs.
+    pub max_tick_lateness_us: AtomicU64,
+    rejected_commands: [AtomicU64; 9],
+    rejected_impulses: [AtomicU64; 9],
+    pub command_latency: LatencyHistogram,
+    pub tick_jitter: LatencyHistogram,
+}
+
+impl Stats {
+    fn idx(r: Reject) -> usize {
+        Reject::ALL.iter().position(|x| *x == r).unwrap_or(0)
+    }
+    pub fn reject_command(&self, r: Reject) {
+        self.rejected_commands[Self::idx(r)].fetch_add(1, Ordering::Relaxed);
+    }
+    pub fn reject_impulse(&self, r: Reject) {
+        self.rejected_impulses[Self::idx(r)].fetch_add(1, Ordering::Relaxed);
+    }
+    pub fn rejected_commands(&self, r: Reject) -> u64 {
+        self.rejected_commands[Self::idx(r)].load(Ordering::Relaxed)
+    }
+    pub fn rejected_impulses(&self, r: Reject) -> u64 {
+        self.rejected_impulses[Self::idx(r)].load(Ordering::Relaxed)
+    }
+    pub fn rejected_total(&self) -> u64 {
+        Reject::ALL
+            .iter()
+            .map(|r| self.rejected_commands(*r) + self.rejected_impulses(*r))
+            .sum()
+    }
+}
+
+/// Shorthand for a relaxed increment.
+pub fn inc(c: &AtomicU64) {
+    c.fetch_add(1, Ordering::Relaxed);
+}
+
+/// Shorthand for a relaxed load.
+pub fn get(c: &AtomicU64) -> u64 {
+    c.load(Ordering::Relaxed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_of_a_known_distribution() {
+        let h = LatencyHistogram::default();
+        for us in 1..=1000 {
+            h.record_us(us);
+        }
+        let q = h.quantiles();
+        assert_eq!(q.count, 1000);
+        assert!((499..=501).contains(&q.p50_us), "{q:?}");
+        assert!((989..=1000).contains(&q.p99_us), "{q:?}");
+        assert_eq!(q.max_us, 1000);
+    }
+
+    #[test]
+    fn huge_values_land_in_overflow_and_max_is_exact() {
+        let h = LatencyHistogram::default();
+        h.record_us(50_000_000_000);
+        h.record_us(3);
+        let q = h.quantiles();
+        assert_eq!(q.max_us, 50_000_000_000);
+        assert_eq!(q.p50_us, 4.min(q.max_us));
+    }
+
+    #[test]
+    fn empty_histogram_reports_zeros() {
+        assert_eq!(
+            LatencyHistogram::default().quantiles(),
+            Quantiles::default()
+        );
+    }
+
+    #[test]
+    fn bucket_edges_are_monotonic() {
+        let mut last = 0;
+        for b in 0..NBUCKETS - 1 {
+            let e = upper_edge(b);
+            assert!(e > last);
+            last = e;
+        }
+        for us in [0, 999, 1000, 9_999, 10_000, 9_999_999] {
+            assert!(upper_edge(bucket_of(us)) > us);
+        }
+    }
+}

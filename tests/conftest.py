@@ -1,0 +1,68 @@
+"""Fixtures for the cross-process tests: every test gets its own
+ROS_DOMAIN_ID, its child processes are killed on teardown (also when the test
+fails), and their logs are printed when it fails."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from harness import Ros, Stack, bin_dir  # noqa: E402
+
+os.environ.setdefault("ROS_DISTRO", "kilted")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "netns: needs root and ip netns")
+    config.addinivalue_line("markers", "soak: long soak tests (STACK_LONG_TESTS=1)")
+
+
+@pytest.hookimpl(tryfirst=True, hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, "rep_" + rep.when, rep)
+
+
+@pytest.fixture
+def require_bins():
+    for b in ("sim_node", "controller_node"):
+        if not (bin_dir() / b).is_file():
+            msg = f"{bin_dir() / b} is not built (cargo build --release --workspace)"
+            if os.environ.get("STACK_REQUIRE_BINS"):
+                pytest.fail(msg)
+            pytest.skip(msg)
+
+
+@pytest.fixture
+def stack(request, require_bins):
+    s = Stack()
+    yield s
+    s.close()
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()}")
+
+
+@pytest.fixture
+def ros_factory(stack):
+    made: list[Ros] = []
+
+    def make(**kw) -> Ros:
+        r = Ros(stack.domain, name=kw.pop("name", f"harness{len(made)}"), **kw)
+        made.append(r)
+        return r
+
+    yield make
+    for r in made:
+        r.close()
+
+
+@pytest.fixture
+def ros(ros_factory) -> Ros:
+    return ros_factory()

@@ -1,0 +1,132 @@
+"""The `bench` command runs end to end and writes valid JSON (it does not judge the numbers:
+benchmarks print numbers, tests do not time things).
+
+* ``bench --quick`` completes (about a minute) and writes the keys issue 7 asks for;
+* SIGINT stops it quickly, and none of its child processes survive.
+
+The binaries are looked up in ``$STACK_BIN_DIR`` (default ``<repo>/target/release``); if
+``bench`` is missing the tests are skipped, unless ``STACK_REQUIRE_BINS`` is set. The rclpy
+controller runs on this interpreter (``sys.executable``), which has rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import bin_dir
+
+BENCH = bin_dir() / "bench"
+
+
+@pytest.fixture
+def bench(require_bins):
+    if not BENCH.is_file():
+        msg = f"{BENCH} is not built (cargo build --release --workspace)"
+        if os.environ.get("STACK_REQUIRE_BINS"):
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return BENCH
+
+
+def _children_with(log_dir: str) -> list[str]:
+    """Command lines of live children of the bench run using `log_dir` (bench marks them
+    with STACK_BENCH_RUN=<log dir> in their environment)."""
+    marker = f"STACK_BENCH_RUN={log_dir}".encode()
+    found = []
+    for p in Path("/proc").iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            env = (p / "environ").read_bytes().split(b"\0")
+            if marker not in env:
+                continue
+            stat = (p / "stat").read_text()
+            if stat[stat.rfind(")") + 2] == "Z":
+                continue  # a zombie is dead, only not yet reaped
+            found.append((p / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"))
+        except OSError:
+            continue
+    return found
+
+
+def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGINT)
+        try:
+            out, err = p.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            out, err = p.communicate()
+        pytest.fail(f"bench did not finish within {timeout} s\n{err[-3000:]}")
+    return subprocess.CompletedProcess(args, p.returncode, out, err)
+
+
+def test_quick_run_writes_valid_json(bench, tmp_path):
+    out = tmp_path / "results.json"
+    logs = tmp_path / "logs"
+    p = _run([str(bench), "--quick", "--out", str(out), "--no-readme",
+              "--python", sys.executable, "--log-dir", str(logs)], timeout=150)
+    assert p.returncode == 0, f"rc {p.returncode}\nstderr:\n{p.stderr[-4000:]}"
+    r = json.loads(out.read_text())
+    assert r["quick"] is True and r["errors"] == []
+    assert r["machine"]["nproc"] >= 1 and r["machine"]["cpu_model"]
+    for ctl in ("rust", "rclpy"):
+        entries = {e["scenario"]: e for e in r[ctl]}
+        assert {"30hz", "1khz"} <= entries.keys(), (ctl, list(entries))
+        for e in entries.values():
+            for k in ("rate_hz", "latency_us", "overruns", "stale", "samples", "lateness_us"):
+                assert k in e, (ctl, e["scenario"], k)
+            assert set(e["latency_us"]) >= {"p50", "p99", "p999", "max"}
+            lat = e["latency_us"]
+            if e["samples"]:
+                assert 0 < lat["p50"] <= lat["p99"] <= lat["p999"] <= lat["max"]
+        assert entries["30hz"]["rate_hz"] == 30 and entries["1khz"]["rate_hz"] == 1000
+        # At 30 Hz the controller answers (the deadline is 16 ms): the loop works end to end.
+        assert entries["30hz"]["samples"] > 0, entries["30hz"]
+    assert "30hz" in r["ratio_p99_rclpy_over_rust"]
+    ls = r["lockstep_ticks_per_s"]
+    assert ls["dds"] > 0 and ls["in_process"] > 0
+    assert set(r["ode_us_per_tick"]) == {"1", "10", "33"}
+    assert all(v["mean_us"] > 0 for v in r["ode_us_per_tick"].values())
+    assert {"30hz", "1khz"} <= set(r["resources"])
+    assert r["max_sustained_rate_hz"]["probes"], "the rate search ran"
+    assert "| rate | controller |" in p.stdout, "the table is printed"
+    assert not _children_with(str(logs)), "children left running"
+
+
+def test_sigint_stops_bench_and_its_children(bench, tmp_path):
+    logs = tmp_path / "logs"
+    p = subprocess.Popen(
+        [str(bench), "--only", "1k", "--no-rclpy", "--segment-s", "30", "--out",
+         str(tmp_path / "r.json"), "--no-readme", "--log-dir", str(logs)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not any(
+                "sim_node" in c for c in _children_with(str(logs))):
+            time.sleep(0.1)
+        assert any("sim_node" in c for c in _children_with(str(logs))), "sim never started"
+        os.killpg(p.pid, signal.SIGINT)
+        rc = p.wait(timeout=15)
+        assert rc == 130, p.stderr.read()
+        deadline = time.monotonic() + 5
+        while _children_with(str(logs)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _children_with(str(logs)), _children_with(str(logs))
+        assert not (tmp_path / "r.json").exists()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()

@@ -1,0 +1,279 @@
+"""Reference test of the Rust control core against python-control and scipy.
+
+The Rust `theory` binary (crate `control`) is driven through its JSON interfaces:
+
+* ``theory dlqr --json '{"a":..,"b":..,"q":..,"r":..,"n":..}'`` -> K, S, closed-loop eigenvalues,
+* ``theory zoh --json '{"a":..,"b":..,"h":..}'`` -> A_d, B_d,
+* ``theory --scenario .. --law .. --format json`` -> the per-tick prediction.
+
+K and S must match ``control.dlqr`` to 1e-9 relative on a spread of systems (random stabilisable
+2-4 state, 1-2 input systems from a fixed seed, plus the ankle / falling body at several periods,
+with and without a cross term N); ZOH must match ``scipy.signal.cont2discrete(method="zoh")``.
+
+This file builds nothing. The binary is looked up in ``$STACK_BIN_DIR`` (default
+``<repo>/target/release``); if it is missing the tests are skipped, unless ``STACK_REQUIRE_BINS``
+is set (as in CI), in which case they fail.
+"""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+REPO = Path(__file__).resolve().parents[1]
+BIN_DIR = Path(os.environ.get("STACK_BIN_DIR", REPO / "target" / "release"))
+THEORY = BIN_DIR / ("theory.exe" if os.name == "nt" else "theory")
+RTOL = 1e-9
+H30 = 1.0 / 30.0
+
+
+@pytest.fixture(scope="module")
+def theory():
+    if not THEORY.is_file():
+        msg = (
+            f"theory binary not found at {THEORY}; build it with "
+            "`cargo build --release -p control` (or set STACK_BIN_DIR)"
+        )
+        if os.environ.get("STACK_REQUIRE_BINS"):
+            pytest.fail(msg + " [STACK_REQUIRE_BINS is set]")
+        pytest.skip(msg)
+    return str(THEORY)
+
+
+def run(theory, *args, stdin=None, expect_rc=0):
+    p = subprocess.run(
+        [theory, *args], input=stdin, capture_output=True, text=True, timeout=60
+    )
+    assert p.returncode == expect_rc, (
+        f"theory {' '.join(args)} -> rc {p.returncode}\nstdout: {p.stdout}\nstderr: {p.stderr}"
+    )
+    return p
+
+
+def rust_dlqr(theory, a, b, q, r, n=None):
+    doc = {"a": np.asarray(a).tolist(), "b": np.asarray(b).tolist(),
+           "q": np.asarray(q).tolist(), "r": np.atleast_2d(r).tolist()}
+    if n is not None:
+        doc["n"] = np.asarray(n).tolist()
+    out = json.loads(run(theory, "dlqr", "--json", json.dumps(doc)).stdout)
+    eig = np.array([complex(z["re"], z["im"]) for z in out["eigenvalues"]])
+    return np.array(out["k"]), np.array(out["s"]), eig, out
+
+
+def rust_zoh(theory, a, b, h):
+    doc = {"a": np.asarray(a).tolist(), "b": np.asarray(b).tolist(), "h": h}
+    out = json.loads(run(theory, "zoh", stdin=json.dumps(doc)).stdout)
+    return np.array(out["a_d"]), np.array(out["b_d"])
+
+
+def scipy_zoh(a, b, h):
+    n, m = np.shape(b)
+    ad, bd, *_ = cont2discrete((a, b, np.eye(n), np.zeros((n, m))), h, method="zoh")
+    return ad, bd
+
+
+def assert_rel(actual, expected, what):
+    actual = np.asarray(actual, dtype=float)
+    expected = np.asarray(expected, dtype=float)
+    assert actual.shape == expected.shape, f"{what}: shape {actual.shape} != {expected.shape}"
+    scale = max(np.abs(expected).max(), 1e-300)
+    err = np.abs(actual - expected).max() / scale
+    assert err <= RTOL, f"{what}: relative error {err:.3e} > {RTOL:g}\n{actual}\nvs\n{expected}"
+
+
+def controllable(a, b):
+    n = a.shape[0]
+    blocks = [b]
+    for _ in range(n - 1):
+        blocks.append(a @ blocks[-1])
+    sv = np.linalg.svd(np.hstack(blocks), compute_uv=False)
+    return sv[-1] / sv[0] > 1e-3
+
+
+# ---------------------------------------------------------------- the systems
+
+def random_systems():
+    rng = np.random.default_rng(20240603)
+    cases = []
+    while len(cases) < 24:
+        i = len(cases)
+        n = 2 + i % 3
+        m = 1 + (i // 3) % 2
+        a = rng.standard_normal((n, n))
+        a *= rng.uniform(0.5, 1.4) / max(abs(np.linalg.eigvals(a)))
+        b = rng.standard_normal((n, m))
+        if not controllable(a, b):
+            continue
+        l = rng.standard_normal((n + m, n + m))
+        w = l @ l.T + 0.2 * np.eye(n + m)
+        q, r, nn = w[:n, :n], w[n:, n:], w[:n, n:]
+        if i % 4 == 3:
+            # Singular Q = CᵀC (output weighting), no cross term.
+            c = rng.standard_normal((1, n))
+            q, nn = c.T @ c, None
+        elif i % 2 == 0:
+            nn = None
+        cases.append((f"random{i}_n{n}_m{m}{'_N' if nn is not None else ''}", a, b, q, r, nn))
+    return cases
+
+
+def plant_systems():
+    cases = []
+    plants = {
+        "ankle_physical": (np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]])),
+        "ankle_normalised": (np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]])),
+        "ankle_m2_l0.5": (np.array([[0.0, 1.0], [9.81 / 0.5, 0.0]]), np.array([[0.0], [1.0 / (2 * 0.25)]])),
+        "falling_body_b1": (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])),
+        "falling_body_b-2.5": (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [-2.5]])),
+    }
+    for name, (a, b) in plants.items():
+        for h in (H30, 1.0 / 60.0, 0.01, 0.1):
+            ad, bd = scipy_zoh(a, b, h)
+            cases.append((f"{name}_h{h:.4g}_CtC", ad, bd, np.diag([1.0, 0.0]), np.array([[1.0]]), None))
+            cases.append((f"{name}_h{h:.4g}_N", ad, bd, np.diag([1.0, 0.1]), np.array([[0.5]]),
+                          np.array([[0.2], [0.05]])))
+    return cases
+
+
+ALL_SYSTEMS = random_systems() + plant_systems()
+
+
+def test_spread_is_wide_enough():
+    assert len(random_systems()) >= 20
+    assert sum(1 for c in ALL_SYSTEMS if c[5] is not None) >= 10
+    assert {c[1].shape[0] for c in ALL_SYSTEMS} == {2, 3, 4}
+    assert {c[2].shape[1] for c in ALL_SYSTEMS} == {1, 2}
+
+
+@pytest.mark.parametrize("name,a,b,q,r,n", ALL_SYSTEMS, ids=[c[0] for c in ALL_SYSTEMS])
+def test_dlqr_matches_python_control(theory, name, a, b, q, r, n):
+    if n is None:
+        k_ref, s_ref, e_ref = control.dlqr(a, b, q, r)
+    else:
+        k_ref, s_ref, e_ref = control.dlqr(a, b, q, r, n)
+    k, s, e, out = rust_dlqr(theory, a, b, q, r, n)
+    assert_rel(k, k_ref, f"{name}: K")
+    assert_rel(s, s_ref, f"{name}: S")
+    assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
+    assert np.all(np.abs(e) < 1.0)
+    assert out["residual"] < 1e-11
+
+
+def test_known_gains(theory):
+    ad, bd = scipy_zoh(np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]]), H30)
+    k, _, e, _ = rust_dlqr(theory, ad, bd, np.diag([1.0, 0.0]), 1.0)
+    assert np.allclose(k, [[2.36336, 2.15780]], atol=5e-6)
+    assert np.allclose(np.abs(e), 0.964040, atol=1e-6)
+
+
+# ---------------------------------------------------------------- ZOH
+
+def zoh_systems():
+    rng = np.random.default_rng(7)
+    cases = [
+        ("ankle_normalised", np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]]), H30),
+        ("ankle_physical", np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]]), H30),
+        ("falling_body", np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [-1.0]]), H30),
+        ("ankle_physical_h1", np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]]), 1.0),
+    ]
+    for i in range(12):
+        n, m = 2 + i % 3, 1 + i % 2
+        h = [H30, 0.01, 0.3, 2.0][i % 4]
+        cases.append((f"random{i}", rng.standard_normal((n, n)), rng.standard_normal((n, m)), h))
+    return cases
+
+
+@pytest.mark.parametrize("name,a,b,h", zoh_systems(), ids=[c[0] for c in zoh_systems()])
+def test_zoh_matches_scipy(theory, name, a, b, h):
+    ad, bd = rust_zoh(theory, a, b, h)
+    ad_ref, bd_ref = scipy_zoh(a, b, h)
+    # scipy's expm is itself accurate to ~1e-13 relative on these.
+    np.testing.assert_allclose(ad, ad_ref, rtol=1e-11, atol=1e-12 * np.abs(ad_ref).max())
+    np.testing.assert_allclose(bd, bd_ref, rtol=1e-11, atol=1e-12 * np.abs(bd_ref).max())
+
+
+def test_known_zoh_values_and_paper_typo(theory):
+    ad, bd = rust_zoh(theory, [[0, 1], [1, 0]], [[0], [1]], H30)
+    assert np.allclose(ad, [[1.000556, 0.033340], [0.033340, 1.000556]], atol=5e-7)
+    assert np.allclose(bd.ravel(), [0.000556, 0.033340], atol=5e-7)
+    assert abs(bd[0, 0] - 0.005) > 0.004  # the paper prints 0.005; ZOH gives h^2/2
+    ad, bd = rust_zoh(theory, [[0, 1], [9.81, 0]], [[0], [1]], H30)
+    assert np.allclose(ad, [[1.00545, 0.03339], [0.32759, 1.00545]], atol=5e-6)
+    assert np.allclose(bd.ravel(), [0.000556, 0.03339], atol=5e-6)
+
+
+# ---------------------------------------------------------------- theory command
+
+def prediction(theory, *args):
+    return json.loads(run(theory, *args, "--format", "json").stdout)
+
+
+def test_prediction_matches_numpy_recursion(theory):
+    p = prediction(theory, "--scenario", "ankle", "--law", "lqr", "--q", "1,0", "--r", "1",
+                   "--impulse", "0.1", "--seconds", "3")
+    ad, bd = scipy_zoh(np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]]), H30)
+    k_ref, _, _ = control.dlqr(ad, bd, np.diag([1.0, 0.0]), 1.0)
+    assert_rel(np.array([p["k"]]), k_ref, "theory K")
+    np.testing.assert_allclose(p["a_d"], ad, rtol=1e-12)
+    x = np.zeros(2)
+    samples = p["samples"]
+    assert len(samples) == 91
+    for n, s in enumerate(samples):
+        assert s["tick"] == n
+        assert abs(s["t_s"] - n * H30) < 1e-12
+        np.testing.assert_allclose([s["theta_rad"], s["velocity_rad_s"]], x, rtol=1e-9, atol=1e-15)
+        u = float(-(k_ref @ x)[0])
+        imp = 0.1 if n == 0 else 0.0
+        assert s["impulse_nm"] == imp
+        assert abs(s["torque_nm"] - u) <= 1e-9 * max(1.0, abs(u))
+        x = ad @ x + bd[:, 0] * (u + imp)
+
+
+def test_paper_gain_delay_poles(theory):
+    p0 = prediction(theory, "--law", "gains", "--k", "320,25", "--delay-ticks", "0")
+    p1 = prediction(theory, "--law", "gains", "--k", "320,25", "--delay-ticks", "1")
+    ad, bd = scipy_zoh(np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]]), H30)
+    k = np.array([[320.0, 25.0]])
+    rho0 = max(abs(np.linalg.eigvals(ad - bd @ k)))
+    rho1 = max(abs(np.linalg.eigvals(np.block([[ad, bd], [-k, np.zeros((1, 1))]]))))
+    assert abs(p0["spectral_radius"] - rho0) < 1e-10 and abs(rho0 - 0.586) < 5e-4
+    assert abs(p1["spectral_radius"] - rho1) < 1e-10 and abs(rho1 - 1.10) < 5e-3
+    assert p0["stable"] and not p1["stable"]
+
+
+def test_formats_have_enough_digits(theory):
+    csv = run(theory, "--law", "lqr", "--impulse", "0.1", "--seconds", "0.5", "--format", "csv").stdout
+    lines = [l for l in csv.splitlines() if not l.startswith("#")]
+    assert lines[0].split(",")[:4] == ["tick", "t_s", "theta_rad", "velocity_rad_s"]
+    row = lines[2].split(",")
+    digits = len(row[2].lstrip("-").replace(".", "").split("e")[0].lstrip("0"))
+    assert digits >= 6, row
+    table = run(theory, "--law", "gains", "--seconds", "0.2").stdout
+    assert "A_d" in table and "K: [320.0000000, 25.00000000]" in table
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--law", "pid"],
+        ["--law", "servo", "--s", "70"],
+        ["--period-s", "-1"],
+        ["--law", "lqr", "--r", "0"],
+        ["--q", "1,2,3"],
+        ["--scenario", "falling_body", "--mass-kg", "2"],
+        ["dlqr", "--json", '{"a":[[1,0],[0,2]],"b":[[1],[0]],"q":[[1,0],[0,1]],"r":1}'],
+        ["dlqr", "--json", '{"a":[[1]],"b":[[1]],"q":[[1]],"r":-1}'],
+        ["dlqr", "--json", "not json"],
+    ],
+)
+def test_bad_input_is_one_line_exit_2(theory, args):
+    p = run(theory, *args, expect_rc=2)
+    assert p.stdout == ""
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], p.stderr
+    assert "panicked" not in p.stderr
