@@ -247,7 +247,7 @@ fn set_field(
     name: &str,
     value: &ParameterValue,
 ) -> Result<LawParams, String> {
-    let mut p = params.clone();
+    let mut p = *params;
     match name {
         "k" => {
             if law == Law::Lqr {

@@ -58,7 +58,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     );
 
     let shared = Arc::new(Shared {
-        params: Mutex::new(cfg.params.clone()),
+        params: Mutex::new(cfg.params),
         pending: Mutex::new(Pending::default()),
         has_pending: AtomicBool::new(false),
         started: AtomicBool::new(false),
@@ -75,7 +75,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
             if !vs.started.load(Ordering::Acquire) {
                 return Ok(());
             }
-            let p = vs.params.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            let p = *vs.params.lock().unwrap_or_else(|e| e.into_inner());
             apply_parameter(law, &p, name, value).map(|_| ())
         }))
         .parameter_set_action(Box::new(move |name, value| {

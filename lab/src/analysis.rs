@@ -14,7 +14,10 @@
 //!   the impulse tick, with that impulse at tick 0 and `θ[0]` = the measured θ (the prediction
 //!   assumes θ̇ = 0 there; the measured θ̇ is reported). It covers the ticks until the next
 //!   impulse, the next controller switch or the end. The deviation ODE − theory is taken tick by
-//!   tick over that window: RMS and peak `|Δθ|`.
+//!   tick over that window while the theory's `|θ|` ≤ [`LINEAR_LIMIT_RAD`]: RMS and peak `|Δθ|`.
+//!   The impulse is scaled by [`Trace::impulse_gain`] (1 for the ankle; for the falling body
+//!   the impulse is an external torque on the leg, not the hip's torque pair, see
+//!   [`crate::run::impulse_gain`]).
 
 use control::law::{Law, LawParams};
 use control::model::Plant;
@@ -24,6 +27,11 @@ use crate::run::RunResult;
 
 /// Default settle threshold (rad).
 pub const SETTLE_RAD: f64 = 0.01;
+
+/// The ODE − theory deviation is only taken while the theory's `|θ|` stays within this (rad):
+/// beyond it the linearisation `sin θ ≈ θ` is off by more than 1.5 % and, for the ankle, the
+/// ground is near (a diverging open-loop theory would otherwise dominate every number).
+pub const LINEAR_LIMIT_RAD: f64 = 0.3;
 
 /// One sample of a trace.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -76,6 +84,8 @@ pub struct Trace {
     pub impulses_inferred: bool,
     /// Set when the run diverged (stopped early).
     pub diverged: Option<String>,
+    /// Factor applied to the impulses in the theory ([`crate::run::impulse_gain`]).
+    pub impulse_gain: f64,
 }
 
 impl Trace {
@@ -125,6 +135,7 @@ impl Trace {
                 .collect(),
             impulses_inferred: false,
             diverged: run.diverged.as_ref().map(|d| d.reason.clone()),
+            impulse_gain: run.impulse_gain,
         }
     }
 
@@ -168,6 +179,13 @@ pub struct Metrics {
     pub stable: bool,
     /// Threshold used (rad).
     pub settle_rad: f64,
+}
+
+/// Metrics with the settle threshold relative to the peak: `frac × peak |θ|` (the textbook
+/// "2 % settling time" for `frac = 0.02`).
+pub fn metrics_rel(trace: &Trace, frac: f64) -> Metrics {
+    let peak = metrics(trace, f64::INFINITY).peak_abs_theta_rad;
+    metrics(trace, (frac * peak).max(1e-12))
 }
 
 /// Metrics of `trace` with settle threshold `settle_rad`.
@@ -242,6 +260,8 @@ pub struct Overlay {
     pub from_s: f64,
     /// Window end, s.
     pub to_s: f64,
+    /// End of the compared part (theory |θ| ≤ [`LINEAR_LIMIT_RAD`]), s.
+    pub compared_to_s: f64,
     /// The impulse (N·m, held one tick).
     pub impulse_nm: f64,
     /// Measured θ̇ at the window start (the prediction assumes 0), rad/s.
@@ -347,7 +367,7 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
         let spec = PredictionSpec {
             law,
             params,
-            impulse_nm: imp,
+            impulse_nm: imp * trace.impulse_gain,
             seconds: (to - t0).max(0.0),
             delay_ticks: 0,
             theta0_rad: at.theta_rad,
@@ -359,12 +379,17 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
                     .iter()
                     .map(|s| (k0 as f64 * h + s.t_s, s.theta_rad))
                     .collect();
-                let dev = deviation(trace, &points, t0, to);
+                let compared_to = points
+                    .iter()
+                    .find(|p| p.1.abs() > LINEAR_LIMIT_RAD)
+                    .map_or(to, |p| (p.0 - h).max(t0));
+                let dev = deviation(trace, &points, t0, compared_to.min(to));
                 out.push(Overlay {
                     name: span.name.clone(),
                     law,
                     from_s: t0,
                     to_s: to,
+                    compared_to_s: compared_to.min(to),
                     impulse_nm: imp,
                     omega0_rad_s: at.omega_rad_s,
                     prediction,
@@ -376,6 +401,18 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
                 "theory for '{}' from t = {t0:.3} s failed: {e}",
                 span.name
             )),
+        }
+    }
+    for sp in &trace.in_charge {
+        let covered = starts
+            .iter()
+            .any(|&(t0, _)| (t0 - sp.from_s).abs() < eps);
+        let after_first = starts.first().is_some_and(|f| sp.from_s > f.0 + eps);
+        if after_first && !covered && sp.from_s < end - eps {
+            notes.push(format!(
+                "no theory from the switch to '{}' at t = {:.3} s (a prediction starts at an impulse, from rest)",
+                sp.name, sp.from_s
+            ));
         }
     }
     (out, notes)
@@ -479,11 +516,23 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
             k,
             o.prediction.spectral_radius,
             o.from_s,
-            o.to_s,
+            o.compared_to_s,
             o.deviation.rms_rad,
             o.deviation.peak_rad,
             o.deviation.peak_t_s
         ));
+        if o.compared_to_s < o.to_s - 1e-9 {
+            s.push_str(&format!(
+                "                (compared until t = {:.3} s, where the theory leaves |θ| <= {LINEAR_LIMIT_RAD} rad)\n",
+                o.compared_to_s
+            ));
+        }
+        if (trace.impulse_gain - 1.0).abs() > 1e-12 {
+            s.push_str(&format!(
+                "                (impulse scaled by {:.4} in the theory: an external torque on the leg, not the hip pair)\n",
+                trace.impulse_gain
+            ));
+        }
         if o.omega0_rad_s.abs() > 1e-6 {
             s.push_str(&format!(
                 "                (θ̇ = {:.4} rad/s at the window start; the prediction assumes 0)\n",
@@ -520,6 +569,7 @@ mod tests {
             impulses: vec![(0.0, 1.0)],
             impulses_inferred: false,
             diverged: None,
+            impulse_gain: 1.0,
         }
     }
 

@@ -19,7 +19,8 @@
 //! * Without `/impulse` (impulses scheduled with `sim_node --impulse-at` are not published) and
 //!   without `--impulse-at` given to `plot`, the first impulse is *inferred*: the first tick
 //!   where a trace that starts at rest departs from rest, with the torque that explains the jump
-//!   in θ̇ through the ZOH model (`Δθ̇ = B_d[1]·(u + impulse)` plus the free response).
+//!   in θ̇ through the ZOH model (`Δθ̇ = B_d[1]·(u + gain·impulse)` plus the free response, with
+//!   the gain of [`crate::run::impulse_gain`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -274,6 +275,11 @@ impl Bag {
             Some(p) => p,
             None => default_plant(&joint)?,
         };
+        let impulse_gain = if joint == msgs::joints::HIP {
+            crate::run::impulse_gain(&ScenarioConfig::FallingBody(FallingBodyConfig::default()))?
+        } else {
+            1.0
+        };
         let tick = |t: f64| (t / period_s).round() as i64;
         let samples: Vec<TraceSample> = uniq
             .iter()
@@ -353,7 +359,7 @@ impl Bag {
                 })
                 .collect()
         } else {
-            let found = infer_impulse(&samples, plant, period_s);
+            let found = infer_impulse(&samples, plant, period_s, impulse_gain);
             inferred = found.is_some();
             found.into_iter().collect()
         };
@@ -367,13 +373,19 @@ impl Bag {
             impulses,
             impulses_inferred: inferred,
             diverged: None,
+            impulse_gain,
         })
     }
 }
 
 /// The first departure from rest of a trace that starts at rest, and the impulse that explains
 /// it (see the module docs); `None` if the trace does not start at rest or never leaves it.
-pub fn infer_impulse(samples: &[TraceSample], plant: Plant, period_s: f64) -> Option<(f64, f64)> {
+pub fn infer_impulse(
+    samples: &[TraceSample],
+    plant: Plant,
+    period_s: f64,
+    impulse_gain: f64,
+) -> Option<(f64, f64)> {
     let first = samples.first()?;
     let rest = |s: &TraceSample| s.theta_rad.abs() < 1e-9 && s.omega_rad_s.abs() < 1e-9;
     if !rest(first) {
@@ -384,7 +396,7 @@ pub fn infer_impulse(samples: &[TraceSample], plant: Plant, period_s: f64) -> Op
     let (s, n) = (samples[i], samples[i + 1]);
     let u = s.torque_nm.unwrap_or(0.0);
     let free = d.a[(1, 0)] * s.theta_rad + d.a[(1, 1)] * s.omega_rad_s + d.b[1] * u;
-    let imp = (n.omega_rad_s - free) / d.b[1];
+    let imp = (n.omega_rad_s - free) / (d.b[1] * impulse_gain);
     Some((s.t_s, imp))
 }
 
@@ -534,7 +546,7 @@ pub(crate) mod tests {
         };
         let r = run_in_process(&spec).unwrap();
         let tr = Trace::from_run(&r, "run", "ankle");
-        let (t, imp) = infer_impulse(&tr.samples, tr.plant, tr.period_s).unwrap();
+        let (t, imp) = infer_impulse(&tr.samples, tr.plant, tr.period_s, 1.0).unwrap();
         assert!((t - 0.5).abs() < 1e-9, "{t}");
         assert!((imp - 2.0).abs() < 0.05, "{imp}");
     }

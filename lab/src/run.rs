@@ -175,6 +175,8 @@ pub struct RunResult {
     pub impulses: Vec<(u64, f64)>,
     /// Set when the run stopped early.
     pub diverged: Option<Divergence>,
+    /// [`impulse_gain`] of the scenario (for the theory).
+    pub impulse_gain: f64,
     /// Wall time of the run (s).
     pub wall_s: f64,
 }
@@ -205,6 +207,31 @@ pub fn plant_of(scenario: &ScenarioConfig) -> Result<CtlPlant> {
             gravity_m_s2,
         },
         sim_core::Plant::FallingBody { b } => CtlPlant::FallingBody { b },
+    })
+}
+
+/// How strongly an impulse moves θ compared with the same actuator torque: the factor by which
+/// the theory scales the impulse.
+///
+/// * ankle: 1 — the actuator torque and the impulse are both a torque on the sphere.
+/// * falling body: the actuator is the hip's internal torque pair, `q̈ = b·u` with
+///   `b = 1/I₁ + 1/J₂` (`J₂ = I₂ + μd²`), but the impulse is an *external* torque on the leg only,
+///   which gives `q̈ = τ/J₂` (Lagrange with the system's centre of mass at rest:
+///   `I₁φ̈₁ = −u`, `J₂φ̈₂ = u + τ`). The factor is `(1/J₂)/b = (b − 1/I₁)/b` with
+///   `I₁ = m₁(s_x² + s_z²)/12` of the main body's box about the hinge axis (its centre of mass).
+///   For the default body (5 kg, 0.3 × 0.3 × 0.5 m; 1 kg leg of 1 m) it is 0.3305.
+pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<f64> {
+    Ok(match scenario {
+        ScenarioConfig::Ankle(_) => 1.0,
+        ScenarioConfig::FallingBody(f) => {
+            let b = match plant_of(scenario)? {
+                CtlPlant::FallingBody { b } => b,
+                CtlPlant::Ankle { .. } => 1.0,
+            };
+            let [sx, _, sz] = f.body_size_m;
+            let i1 = f.body_mass_kg * (sx * sx + sz * sz) / 12.0;
+            (b - 1.0 / i1) / b
+        }
     })
 }
 
@@ -423,6 +450,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
         controllers: plan,
         impulses,
         diverged,
+        impulse_gain: impulse_gain(&spec.scenario)?,
         wall_s: started.elapsed().as_secs_f64(),
     })
 }

@@ -12,7 +12,7 @@ use std::time::Instant;
 use control::law::Law;
 use sim_core::ScenarioConfig;
 
-use crate::analysis::{metrics, overlays, total_deviation, Trace};
+use crate::analysis::{metrics, metrics_rel, overlays, total_deviation, Trace};
 use crate::figure::HeatMap;
 use crate::run::{run_many, RunSpec};
 use crate::{LabError, Result};
@@ -84,7 +84,7 @@ pub struct SweepSpec {
     pub impulse_nm: f64,
     /// Sim time per run (s).
     pub duration_s: f64,
-    /// Settle threshold (rad).
+    /// Settle threshold (rad); not finite (NaN) = 2 % of each run's peak |θ|.
     pub settle_rad: f64,
     /// Worker threads (0 = all cores).
     pub threads: usize,
@@ -198,7 +198,11 @@ pub fn run_sweep<F: Fn(usize) + Sync>(spec: &SweepSpec, progress: F) -> Result<S
     for (s, r) in specs.iter().zip(results) {
         let r = r?;
         let trace = Trace::from_run(&r, "sweep", "ankle");
-        let m = metrics(&trace, spec.settle_rad);
+        let m = if spec.settle_rad.is_finite() {
+            metrics(&trace, spec.settle_rad)
+        } else {
+            metrics_rel(&trace, 0.02)
+        };
         let (ov, _) = overlays(&trace);
         let d = total_deviation(&ov);
         let (rho, th_stable) = ov

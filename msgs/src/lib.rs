@@ -11,7 +11,7 @@
 //!   schema exactly as `ros2 bag record` writes it.
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
-//!   conversion ([`time`]), CDR helpers ([`cdr`]) and input validation ([`validate`]).
+//!   conversion ([`time`]), and CDR helpers ([`cdr`]); input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -21,7 +21,6 @@ pub mod definitions;
 pub mod qos;
 pub mod time;
 pub mod types;
-pub mod validate;
 
 pub use context::{domain_id_from_env, ros_context, ros_context_for_domain, ContextError};
 pub use types::*;

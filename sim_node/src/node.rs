@@ -216,10 +216,8 @@ fn apply_param(
 ) -> Result<(), String> {
     let started = shared.started.load(Ordering::Acquire);
     match (name, value) {
-        ("active_controller", ParameterValue::String(s)) => {
-            if started {
-                shared.gate.request(s)?;
-            }
+        ("active_controller", ParameterValue::String(s)) if started => {
+            shared.gate.request(s)?;
         }
         ("fallback", ParameterValue::String(s)) if started => {
             let g = *damping.lock().unwrap_or_else(|e| e.into_inner());
@@ -593,6 +591,7 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
             kv("ticks", get(&s.ticks)),
             kv("sim_time_s", format!("{sim_time:.6}")),
             kv("overruns", get(&s.overruns)),
+            kv("publish_failures", get(&s.publish_failures)),
             kv("tick_jitter_p50_us", jit.p50_us),
             kv("tick_jitter_p99_us", jit.p99_us),
             kv("tick_jitter_max_us", jit.max_us),
@@ -763,6 +762,15 @@ enum Waited {
     Shutdown,
 }
 
+/// Count a failed publish; log the 1st, 2nd, 4th, 8th... so a slow
+/// subscriber cannot flood the log from the tick loop.
+fn publish_failed(stats: &Stats, topic: &str, e: impl std::fmt::Debug) {
+    let n = stats.publish_failures.fetch_add(1, Ordering::Relaxed) + 1;
+    if n.is_power_of_two() {
+        warn!("publishing {topic} failed ({n} failures so far): {e:?}");
+    }
+}
+
 impl Sim {
     fn publish_active(&self) {
         if let Err(e) = self.ep.active.publish(StringMsg::new(self.sup.active())) {
@@ -781,10 +789,10 @@ impl Sim {
             st.applied_torque_nm,
         );
         if let Err(e) = self.ep.states.publish(msg) {
-            warn!("publishing /joint_states failed: {e:?}");
+            publish_failed(&self.shared.stats, topics::JOINT_STATES, e);
         }
         if let Err(e) = self.ep.clock.publish(Clock { clock: stamp }) {
-            warn!("publishing /clock failed: {e:?}");
+            publish_failed(&self.shared.stats, topics::CLOCK, e);
         }
     }
 

@@ -173,6 +173,8 @@ pub struct Stats {
     pub impulses_applied: AtomicU64,
     pub lost_events: AtomicU64,
     pub switches: AtomicU64,
+    /// Publishes that failed (a reliable writer still full after its wait).
+    pub publish_failures: AtomicU64,
     /// Worst lateness of a tick start against its grid time, µs.
     pub max_tick_lateness_us: AtomicU64,
     rejected_commands: [AtomicU64; 9],

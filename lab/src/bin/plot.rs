@@ -1,1 +1,215 @@
-fn main() {}
+//! `plot`: a rosbag2 MCAP bag (or an in-process lockstep run with `--run`) → PNG (and SVG with
+//! `--svg`) with θ(t) from ODE, the applied torque, the controller in charge shaded, the
+//! discrete-theory prediction overlaid from each impulse, and ODE − theory RMS / peak in the
+//! caption; prints a short summary (peak |θ| and when, settle time, who held it when).
+//! Bad input: one line on stderr, exit 2.
+//!
+//! ```text
+//! plot BAG_DIR [--out FILE.png] [--svg] [--law-of NAME=LAW,..] [--k K1,K2] [--impulse-at T:TORQUE]
+//! plot --run [--scenario ankle|falling_body] [--law gains] [--k 320,25] [--impulse-at 0:1]
+//!            [--switch-at T:LAW,..] [--duration 5] [--substeps 1] [--no-ground] [--out FILE.png]
+//! ```
+#![forbid(unsafe_code)]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use control::law::{Law, LawParams};
+use lab::analysis::Trace;
+use lab::bag::{read_bag, TraceOptions};
+use lab::plot::{plot_trace, PlotOptions};
+use lab::run::{parse_impulses, parse_switches, plant_of, run_in_process, RunSpec};
+use lab::LabError;
+use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
+
+#[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
+#[value(rename_all = "snake_case")]
+enum Scenario {
+    Ankle,
+    FallingBody,
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "plot",
+    version,
+    about = "Plot a rosbag2 MCAP bag (or an in-process lockstep run) with the discrete-theory overlay"
+)]
+struct Cli {
+    /// Bag folder (with <name>_0.mcap and metadata.yaml) or .mcap file. Omit with --run.
+    #[arg(required_unless_present = "run", conflicts_with = "run")]
+    bag: Option<PathBuf>,
+    /// Run an in-process lockstep run instead of reading a bag.
+    #[arg(long)]
+    run: bool,
+    /// Output PNG (default: <bag>.png next to the bag, or out/plots/run.png).
+    #[arg(long, short)]
+    out: Option<PathBuf>,
+    /// Also write an SVG next to the PNG.
+    #[arg(long)]
+    svg: bool,
+    /// Scenario (run: what to simulate; bag: which plant the theory uses, default from the joint).
+    #[arg(long, value_enum)]
+    scenario: Option<Scenario>,
+    /// Law (run: the first law in charge, default gains; bag: force this law for every controller).
+    #[arg(long)]
+    law: Option<String>,
+    /// Bag: map controller names that are not law names, NAME=LAW[,NAME=LAW…].
+    #[arg(long)]
+    law_of: Option<String>,
+    /// Gain K = K1,K2 of the gains law.
+    #[arg(long)]
+    k: Option<String>,
+    /// Law parameters as JSON (control::LawParams, e.g. '{"q": [[10,0],[0,1]], "r": 0.1}').
+    #[arg(long)]
+    params: Option<String>,
+    /// Impulses T:TORQUE[,…] (N·m for one tick). Run default 0:1; for a bag this replaces
+    /// /impulse and the inference.
+    #[arg(long)]
+    impulse_at: Option<String>,
+    /// Run: controller switches T:LAW[,…].
+    #[arg(long)]
+    switch_at: Option<String>,
+    /// Run: sim duration (s).
+    #[arg(long, default_value_t = 5.0)]
+    duration: f64,
+    /// Run: ODE substeps per tick.
+    #[arg(long, default_value_t = 1)]
+    substeps: u32,
+    /// Run: control rate (Hz).
+    #[arg(long, default_value_t = 30.0)]
+    rate: f64,
+    /// Run: no ground plane under the ankle.
+    #[arg(long)]
+    no_ground: bool,
+    /// Settle threshold (rad).
+    #[arg(long, default_value_t = lab::analysis::SETTLE_RAD)]
+    settle_rad: f64,
+    /// Title.
+    #[arg(long)]
+    title: Option<String>,
+}
+
+fn law_arg(s: &str) -> lab::Result<Law> {
+    s.parse().map_err(|e: control::ControlError| LabError::input(format!("--law: {e}")))
+}
+
+fn params_from(cli: &Cli) -> lab::Result<LawParams> {
+    let mut p = match &cli.params {
+        Some(j) => serde_json::from_str::<LawParams>(j)
+            .map_err(|e| LabError::input(format!("--params: {e}")))?,
+        None => LawParams::default(),
+    };
+    if let Some(k) = &cli.k {
+        let v: Vec<f64> = k
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| LabError::input(format!("--k '{k}' is not K1,K2")))?;
+        match v.as_slice() {
+            [a, b] if a.is_finite() && b.is_finite() => p.k = [*a, *b],
+            _ => return Err(LabError::input(format!("--k '{k}' must be two finite numbers K1,K2"))),
+        }
+    }
+    Ok(p)
+}
+
+fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
+    let mut sc = match cli.scenario.unwrap_or(Scenario::Ankle) {
+        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig { ground: !cli.no_ground, ..AnkleConfig::default() }),
+        Scenario::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
+    };
+    if !(cli.rate.is_finite() && cli.rate > 0.0) {
+        return Err(LabError::input(format!("--rate must be > 0, got {}", cli.rate)));
+    }
+    let c = sc.common_mut();
+    c.substeps = cli.substeps;
+    c.control_period_s = 1.0 / cli.rate;
+    sc.validate()?;
+    Ok(sc)
+}
+
+fn run(cli: &Cli) -> lab::Result<String> {
+    let params = params_from(cli)?;
+    let opt = PlotOptions {
+        title: cli.title.clone(),
+        settle_rad: cli.settle_rad,
+        ..PlotOptions::default()
+    };
+    if !(cli.settle_rad.is_finite() && cli.settle_rad > 0.0) {
+        return Err(LabError::input(format!("--settle-rad must be > 0, got {}", cli.settle_rad)));
+    }
+    let (trace, default_out): (Trace, PathBuf) = if cli.run {
+        let sc = scenario_of(cli)?;
+        let law = cli.law.as_deref().map(law_arg).transpose()?.unwrap_or(Law::Gains);
+        let impulses = parse_impulses(cli.impulse_at.as_deref().unwrap_or("0:1"))?;
+        let switches = parse_switches(cli.switch_at.as_deref().unwrap_or(""), &params)?;
+        let spec = RunSpec {
+            params,
+            switches,
+            impulses,
+            ..RunSpec::new(sc, law, 0.0, cli.duration)
+        };
+        let r = run_in_process(&spec)?;
+        let joint = match sc {
+            ScenarioConfig::Ankle(_) => "ankle",
+            ScenarioConfig::FallingBody(_) => "hip",
+        };
+        let label = format!(
+            "in-process lockstep run ({}, {} substep{})",
+            if joint == "ankle" { "ankle" } else { "falling body" },
+            cli.substeps,
+            if cli.substeps == 1 { "" } else { "s" }
+        );
+        (Trace::from_run(&r, label, joint), PathBuf::from("out/plots/run.png"))
+    } else {
+        let path = cli.bag.clone().ok_or_else(|| LabError::input("give a bag folder or --run"))?;
+        let bag = read_bag(&path)?;
+        for w in &bag.warnings {
+            eprintln!("plot: warning: {w}");
+        }
+        let mut law_of = Vec::new();
+        for item in cli.law_of.as_deref().unwrap_or("").split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let (n, l) = item
+                .split_once('=')
+                .ok_or_else(|| LabError::input(format!("--law-of '{item}' is not NAME=LAW")))?;
+            law_of.push((n.trim().to_string(), law_arg(l.trim())?));
+        }
+        let plant = match cli.scenario {
+            None => None,
+            Some(Scenario::Ankle) => Some(plant_of(&ScenarioConfig::Ankle(AnkleConfig::default()))?),
+            Some(Scenario::FallingBody) => {
+                Some(plant_of(&ScenarioConfig::FallingBody(FallingBodyConfig::default()))?)
+            }
+        };
+        let topt = TraceOptions {
+            plant,
+            params,
+            law_of,
+            law: cli.law.as_deref().map(law_arg).transpose()?,
+            impulses: cli.impulse_at.as_deref().map(parse_impulses).transpose()?,
+            joint: None,
+        };
+        let trace = bag.to_trace(&topt)?;
+        let name = path
+            .file_name()
+            .map_or("bag".to_string(), |n| n.to_string_lossy().trim_end_matches(".mcap").to_string());
+        let out = path.with_file_name(format!("{name}.png"));
+        (trace, out)
+    };
+    let png = cli.out.clone().unwrap_or(default_out);
+    let svg = cli.svg.then(|| png.with_extension("svg"));
+    plot_trace(&trace, &png, svg.as_deref(), &opt)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(summary) => {
+            print!("{summary}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => lab::report_error("plot", &e),
+    }
+}

@@ -1,1 +1,63 @@
-fn main() {}
+//! `reproduce figN|all [--out DIR]`: regenerate the paper's figures (2, 4, 7, 8, 9, 10, 11) from
+//! the discrete theory and in-process lockstep runs; each writes `DIR/figN.png` (Fig 11 also
+//! `DIR/fig11_sweep.csv`) and prints the numbers behind it. Bad input: one line, exit 2.
+#![forbid(unsafe_code)]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use lab::figures::{reproduce, FIGURES};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "reproduce",
+    version,
+    about = "Regenerate the paper's figures: fig2 fig4 fig7 fig8 fig9 fig10 fig11 or all"
+)]
+struct Cli {
+    /// Figures to produce: fig2, fig4, fig7, fig8, fig9, fig10, fig11, or all.
+    #[arg(required = true, value_name = "FIGURE")]
+    figures: Vec<String>,
+    /// Output directory for the PNGs.
+    #[arg(long, default_value = "out/figures")]
+    out: PathBuf,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let mut ids: Vec<String> = Vec::new();
+    for f in &cli.figures {
+        let f = f.to_ascii_lowercase();
+        if f == "all" {
+            ids.extend(FIGURES.iter().map(|s| s.to_string()));
+        } else {
+            let id = if f.starts_with("fig") { f } else { format!("fig{f}") };
+            ids.push(id);
+        }
+    }
+    for id in &ids {
+        if !FIGURES.contains(&id.as_str()) {
+            return lab::report_error(
+                "reproduce",
+                &lab::LabError::input(format!(
+                    "unknown figure '{id}'; valid: {}, all",
+                    FIGURES.join(", ")
+                )),
+            );
+        }
+    }
+    for id in &ids {
+        match reproduce(id, &cli.out) {
+            Ok(rep) => {
+                let files: Vec<String> = rep.files.iter().map(|p| p.display().to_string()).collect();
+                println!("{} → {}", rep.id, files.join(", "));
+                for l in &rep.lines {
+                    println!("  {l}");
+                }
+            }
+            Err(e) => return lab::report_error("reproduce", &e),
+        }
+    }
+    ExitCode::SUCCESS
+}
