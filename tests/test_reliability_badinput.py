@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from harness import binary, diag_status, diag_values, stamp_s, wait_until
+from harness import Stack, binary, diag_status, diag_values, stamp_s, wait_until
+from harness.netns import free_domain, release_domain
 from harness import fuzzwire as fw
 
 SEED = int(os.environ.get("STACK_FUZZ_SEED", "0")) or random.randrange(1, 2**31)
@@ -27,6 +28,20 @@ N_COMMANDS = 8400  # 1200 of each of the 7 command reasons
 N_IMPULSES = 3600
 N_STATES = 2000
 N_DATAGRAMS = 3000
+
+
+@pytest.fixture
+def stack(request, require_bins):
+    """The conftest's `stack`, on a domain no other session on this host is
+    using right now (shared CI boxes run other stacks concurrently)."""
+    d = free_domain()
+    s = Stack(domain=d)
+    yield s
+    s.close()
+    release_domain(d)
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()}")
 
 
 @pytest.fixture(autouse=True)

@@ -404,9 +404,7 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
         }
     }
     for sp in &trace.in_charge {
-        let covered = starts
-            .iter()
-            .any(|&(t0, _)| (t0 - sp.from_s).abs() < eps);
+        let covered = starts.iter().any(|&(t0, _)| (t0 - sp.from_s).abs() < eps);
         let after_first = starts.first().is_some_and(|f| sp.from_s > f.0 + eps);
         if after_first && !covered && sp.from_s < end - eps {
             notes.push(format!(
@@ -474,7 +472,9 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
             }
         ));
     }
-    let who_peak = trace.in_charge_at(m.peak_t_s).map_or("?", |x| x.name.as_str());
+    let who_peak = trace
+        .in_charge_at(m.peak_t_s)
+        .map_or("?", |x| x.name.as_str());
     s.push_str(&format!(
         "  peak |θ|:     {:.4} rad ({:.2}°) at t = {:.3} s, {} in charge\n",
         m.peak_abs_theta_rad,
@@ -505,10 +505,9 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
         s.push_str(&format!("  diverged:     {d}\n"));
     }
     for o in ov {
-        let k = o
-            .prediction
-            .k
-            .map_or(String::new(), |k| format!(", K = [{:.3}, {:.3}]", k[0], k[1]));
+        let k = o.prediction.k.map_or(String::new(), |k| {
+            format!(", K = [{:.3}, {:.3}]", k[0], k[1])
+        });
         s.push_str(&format!(
             "  theory:       {} ({}{}, |λ|max = {:.4}) {:.3}–{:.3} s: ODE − theory RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s\n",
             o.name,

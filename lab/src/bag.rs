@@ -121,13 +121,22 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
     for file in mcap_files(path)? {
         let bytes = std::fs::read(&file)
             .map_err(|e| LabError::input(format!("cannot read {}: {e}", file.display())))?;
-        let stream = MessageStream::new(&bytes).map_err(|e| {
-            LabError::input(format!("{} is not an MCAP file: {e}", file.display()))
-        })?;
+        let stream = MessageStream::new(&bytes)
+            .map_err(|e| LabError::input(format!("{} is not an MCAP file: {e}", file.display())))?;
         let mut undecodable = 0usize;
+        let mut read = 0usize;
         for m in stream {
             let m = match m {
-                Ok(m) => m,
+                Ok(m) => {
+                    read += 1;
+                    m
+                }
+                Err(e) if read == 0 => {
+                    return Err(LabError::input(format!(
+                        "{} is not a readable MCAP file: {e}",
+                        file.display()
+                    )));
+                }
                 Err(e) => {
                     bag.warnings.push(format!(
                         "{}: stopped reading at a damaged record ({e}); using the messages before it",
@@ -252,8 +261,11 @@ impl Bag {
                     ))
                 })?,
         };
-        let mut js: Vec<&JointStateMsg> =
-            self.joint_states.iter().filter(|m| m.joint == joint).collect();
+        let mut js: Vec<&JointStateMsg> = self
+            .joint_states
+            .iter()
+            .filter(|m| m.joint == joint)
+            .collect();
         if js.is_empty() {
             return Err(LabError::input(format!(
                 "bag {} has no /joint_states for joint '{joint}'",
@@ -269,8 +281,8 @@ impl Bag {
                 _ => uniq.push(m),
             }
         }
-        let period_s = median(uniq.windows(2).map(|w| w[1].t_s - w[0].t_s).collect())
-            .unwrap_or(1.0 / 30.0);
+        let period_s =
+            median(uniq.windows(2).map(|w| w[1].t_s - w[0].t_s).collect()).unwrap_or(1.0 / 30.0);
         let plant = match opt.plant {
             Some(p) => p,
             None => default_plant(&joint)?,
@@ -448,7 +460,12 @@ pub(crate) mod tests {
             let log = 1_000_000_000 + i as u64 * 1000;
             for (k, n) in active {
                 if *k == i {
-                    put(&mut w, ac, log - 10, msgs::cdr::encode(&StringMsg::new(*n)).unwrap());
+                    put(
+                        &mut w,
+                        ac,
+                        log - 10,
+                        msgs::cdr::encode(&StringMsg::new(*n)).unwrap(),
+                    );
                 }
             }
             let msg = JointState::single(
@@ -473,7 +490,11 @@ pub(crate) mod tests {
             }
         }
         w.finish().unwrap();
-        std::fs::write(dir.join("metadata.yaml"), "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n").unwrap();
+        std::fs::write(
+            dir.join("metadata.yaml"),
+            "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n",
+        )
+        .unwrap();
     }
 
     fn tmp(name: &str) -> PathBuf {
@@ -489,7 +510,12 @@ pub(crate) mod tests {
             .map(|k| (k as f64 * h, 0.01 * k as f64, 0.3, -(k as f64)))
             .collect();
         let dir = tmp("rb");
-        write_bag(&dir, &states, &[(0, "open_loop"), (5, "gains")], Some((2, 1.5)));
+        write_bag(
+            &dir,
+            &states,
+            &[(0, "open_loop"), (5, "gains")],
+            Some((2, 1.5)),
+        );
         let bag = read_bag(&dir).unwrap();
         assert_eq!(bag.joint_states.len(), 10);
         assert_eq!(bag.active.len(), 2);
@@ -509,7 +535,10 @@ pub(crate) mod tests {
         assert_eq!(tr.samples[3].torque_nm, Some(-4.0));
         assert_eq!(tr.samples[9].torque_nm, None);
         // Also readable as the file itself.
-        let file = dir.join(format!("{}_0.mcap", dir.file_name().unwrap().to_string_lossy()));
+        let file = dir.join(format!(
+            "{}_0.mcap",
+            dir.file_name().unwrap().to_string_lossy()
+        ));
         assert_eq!(read_bag(&file).unwrap().joint_states.len(), 10);
         let _ = std::fs::remove_dir_all(&dir);
     }

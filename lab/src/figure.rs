@@ -44,7 +44,12 @@ pub struct Series {
 
 impl Series {
     /// A series with width 2.
-    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor, style: Style) -> Self {
+    pub fn new(
+        label: impl Into<String>,
+        points: Vec<(f64, f64)>,
+        color: RGBColor,
+        style: Style,
+    ) -> Self {
         Series {
             label: label.into(),
             points,
@@ -369,18 +374,14 @@ where
             let st = s.style;
             for piece in pieces {
                 let anno = match s.style {
-                    Style::Line | Style::Step => {
-                        chart.draw_series(LineSeries::new(piece, style)).map_err(perr)?
-                    }
+                    Style::Line | Style::Step => chart
+                        .draw_series(LineSeries::new(piece, style))
+                        .map_err(perr)?,
                     Style::Dashed => chart
                         .draw_series(DashedLineSeries::new(piece, 8, 5, style))
                         .map_err(perr)?,
                     Style::Points => chart
-                        .draw_series(
-                            piece
-                                .into_iter()
-                                .map(|p| Circle::new(p, 3, c.filled())),
-                        )
+                        .draw_series(piece.into_iter().map(|p| Circle::new(p, 3, c.filled())))
                         .map_err(perr)?,
                 };
                 if !labelled {
@@ -473,7 +474,11 @@ pub fn colormap(f: f64) -> RGBColor {
         (94.0, 201.0, 98.0),
         (253.0, 231.0, 37.0),
     ];
-    let f = if f.is_finite() { f.clamp(0.0, 1.0) } else { 0.0 };
+    let f = if f.is_finite() {
+        f.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = f * (STOPS.len() - 1) as f64;
     let i = (x.floor() as usize).min(STOPS.len() - 2);
     let t = x - i as f64;
@@ -485,7 +490,10 @@ pub fn colormap(f: f64) -> RGBColor {
 fn edges(c: &[f64]) -> Vec<f64> {
     match c.len() {
         0 => vec![0.0, 1.0],
-        1 => vec![c[0] - 0.5 * c[0].abs().max(1.0), c[0] + 0.5 * c[0].abs().max(1.0)],
+        1 => vec![
+            c[0] - 0.5 * c[0].abs().max(1.0),
+            c[0] + 0.5 * c[0].abs().max(1.0),
+        ],
         n => {
             let mut e = Vec::with_capacity(n + 1);
             e.push(c[0] - (c[1] - c[0]) / 2.0);
@@ -520,8 +528,8 @@ where
     let xe = edges(&hm.xs);
     let ye = edges(&hm.ys);
     let tf = |v: f64| if hm.log { v.max(1e-300).log10() } else { v };
-    let vr = finite_range(hm.values.iter().flatten().flatten().map(|v| tf(*v)))
-        .unwrap_or((0.0, 1.0));
+    let vr =
+        finite_range(hm.values.iter().flatten().flatten().map(|v| tf(*v))).unwrap_or((0.0, 1.0));
     let vr = if vr.1 > vr.0 { vr } else { pad(vr) };
     let norm = |v: f64| (tf(v) - vr.0) / (vr.1 - vr.0);
     let mut chart = ChartBuilder::on(&main)
@@ -557,11 +565,19 @@ where
     }
     chart.draw_series(cells).map_err(perr)?;
     chart
-        .draw_series(crosses.into_iter().map(|p| Cross::new(p, 5, BLACK.stroke_width(1))))
+        .draw_series(
+            crosses
+                .into_iter()
+                .map(|p| Cross::new(p, 5, BLACK.stroke_width(1))),
+        )
         .map_err(perr)?;
     for (x, y, label) in &hm.marks {
         chart
-            .draw_series(std::iter::once(Circle::new((*x, *y), 7, RED.stroke_width(3))))
+            .draw_series(std::iter::once(Circle::new(
+                (*x, *y),
+                7,
+                RED.stroke_width(3),
+            )))
             .map_err(perr)?;
         chart
             .draw_series(std::iter::once(Text::new(
@@ -628,7 +644,13 @@ mod tests {
 
     #[test]
     fn clip_splits_and_interpolates() {
-        let p = [(0.0, 0.0), (1.0, 2.0), (2.0, 0.0), (3.0, f64::NAN), (4.0, 0.5)];
+        let p = [
+            (0.0, 0.0),
+            (1.0, 2.0),
+            (2.0, 0.0),
+            (3.0, f64::NAN),
+            (4.0, 0.5),
+        ];
         let c = clip(&p, -1.0, 1.0);
         assert_eq!(c.len(), 3);
         assert_eq!(c[0], vec![(0.0, 0.0), (0.5, 1.0)]);

@@ -106,7 +106,11 @@ fn analyse(spec: &RunSpec, label: &str) -> Result<Analysed> {
 }
 
 fn theta(a: &Analysed) -> Vec<(f64, f64)> {
-    a.trace.samples.iter().map(|s| (s.t_s, s.theta_rad)).collect()
+    a.trace
+        .samples
+        .iter()
+        .map(|s| (s.t_s, s.theta_rad))
+        .collect()
 }
 
 fn pred(plant: Plant, law: Law, k: [f64; 2], seconds: f64) -> Result<Prediction> {
@@ -193,7 +197,13 @@ fn paper_printed_open_loop(ticks: usize) -> Vec<(f64, f64)> {
 
 /// The linearised semi-implicit Euler step ODE takes with one step per tick:
 /// `θ̇' = θ̇ + h(a θ + b u)`, `θ' = θ + h θ̇'` (so `B = [h² b, h b]`, not ZOH's `[h² b/2, h b]`).
-pub fn euler_response(plant: Plant, h: f64, k: [f64; 2], impulse: f64, ticks: usize) -> Vec<(f64, f64)> {
+pub fn euler_response(
+    plant: Plant,
+    h: f64,
+    k: [f64; 2],
+    impulse: f64,
+    ticks: usize,
+) -> Vec<(f64, f64)> {
     let c = plant.continuous();
     let (a, b) = (c.a[(1, 0)], c.b[1]);
     let (mut th, mut om) = (0.0f64, 0.0f64);
@@ -227,8 +237,18 @@ fn fig2(out: &Path) -> Result<FigReport> {
     fig.panels.push(Panel {
         y_label: "θ (rad), normalised plant".into(),
         series: vec![
-            Series::new("ZOH theory, normalised A = [[0,1],[1,0]], B = [0,1]", pts(&norm), colors::THEORY, Style::Line),
-            Series::new("paper's printed A_d, B_d = [0.005, 0.033]", printed.clone(), colors::EXTRA[0], Style::Dashed),
+            Series::new(
+                "ZOH theory, normalised A = [[0,1],[1,0]], B = [0,1]",
+                pts(&norm),
+                colors::THEORY,
+                Style::Line,
+            ),
+            Series::new(
+                "paper's printed A_d, B_d = [0.005, 0.033]",
+                printed.clone(),
+                colors::EXTRA[0],
+                Style::Dashed,
+            ),
         ],
         weight: 1,
         ..Panel::default()
@@ -317,7 +337,10 @@ fn fig4(out: &Path) -> Result<FigReport> {
         ));
         let c = [colors::THEORY, colors::ODE][i];
         th.series.push(Series::new(
-            format!("K = [320, 25], {name} plant (|λ|max {:.3})", p.spectral_radius),
+            format!(
+                "K = [320, 25], {name} plant (|λ|max {:.3})",
+                p.spectral_radius
+            ),
             pts(&p),
             c,
             Style::Line,
@@ -362,7 +385,9 @@ fn fig4(out: &Path) -> Result<FigReport> {
 
 /// θ where the sphere touches the ground: `h_a + l cos θ = r`.
 fn contact_angle(a: &AnkleConfig) -> f64 {
-    ((a.radius_m - a.anchor_height_m) / a.length_m).clamp(-1.0, 1.0).acos()
+    ((a.radius_m - a.anchor_height_m) / a.length_m)
+        .clamp(-1.0, 1.0)
+        .acos()
 }
 
 fn fig7(out: &Path) -> Result<FigReport> {
@@ -395,21 +420,54 @@ fn fig7(out: &Path) -> Result<FigReport> {
         .into_iter()
         .enumerate()
     {
-        let a = analyse(&RunSpec::new(ankle(sub, true), Law::OpenLoop, UNIT_IMPULSE_NM, secs), label)?;
+        let a = analyse(
+            &RunSpec::new(ankle(sub, true), Law::OpenLoop, UNIT_IMPULSE_NM, secs),
+            label,
+        )?;
         let c = [colors::ODE, colors::PENETRATION][i];
-        th.series.push(Series::new(format!("θ ODE, {label}"), theta(&a), c, Style::Line));
+        th.series.push(Series::new(
+            format!("θ ODE, {label}"),
+            theta(&a),
+            c,
+            Style::Line,
+        ));
         if !theory_drawn {
             if let Some(o) = a.overlays.first() {
-                th.series.push(Series::new("θ theory (ZOH, linear, no ground)", o.points.clone(), colors::THEORY, Style::Dashed));
+                th.series.push(Series::new(
+                    "θ theory (ZOH, linear, no ground)",
+                    o.points.clone(),
+                    colors::THEORY,
+                    Style::Dashed,
+                ));
                 theory_drawn = true;
             }
         }
-        let pens: Vec<(f64, f64)> = a.run.samples.iter().map(|s| (s.t_s, s.penetration_m * 1e3)).collect();
-        pen.series.push(Series::new(format!("penetration, {label}"), pens, c, Style::Step));
+        let pens: Vec<(f64, f64)> = a
+            .run
+            .samples
+            .iter()
+            .map(|s| (s.t_s, s.penetration_m * 1e3))
+            .collect();
+        pen.series.push(Series::new(
+            format!("penetration, {label}"),
+            pens,
+            c,
+            Style::Step,
+        ));
         let first = a.run.samples.iter().find(|s| s.contact);
-        let max = a.run.samples.iter().map(|s| s.penetration_m).fold(0.0, f64::max);
+        let max = a
+            .run
+            .samples
+            .iter()
+            .map(|s| s.penetration_m)
+            .fold(0.0, f64::max);
         let last = a.run.samples.last().copied().unwrap_or_default();
-        let peak = a.run.samples.iter().map(|s| s.theta_rad).fold(0.0, f64::max);
+        let peak = a
+            .run
+            .samples
+            .iter()
+            .map(|s| s.theta_rad)
+            .fold(0.0, f64::max);
         rep.say(format!(
             "{label}: first contact at t = {}, peak θ {:.4} rad, rests at θ = {:.4} rad (contact angle {:.4} rad = π/2 + {:.4}); max penetration {:.2} mm, at rest {:.3} mm",
             first.map_or("never".into(), |s| format!("{:.3} s", s.t_s)),
@@ -485,16 +543,32 @@ fn closed_loop_fig(
                 ));
             }
             if euler {
-                let e = euler_response(a.run.plant, H, k, UNIT_IMPULSE_NM * a.run.impulse_gain, a.run.samples.len() - 1);
+                let e = euler_response(
+                    a.run.plant,
+                    H,
+                    k,
+                    UNIT_IMPULSE_NM * a.run.impulse_gain,
+                    a.run.samples.len() - 1,
+                );
                 let d = crate::analysis::deviation(&a.trace, &e, 0.0, secs);
                 rep.say(format!(
                     "semi-implicit Euler model (B = [h²b, hb]) vs ODE at 1 substep: RMS {:.3e} rad, peak {:.3e} rad — ODE's single step is this integrator",
                     d.rms_rad, d.peak_rad
                 ));
-                th.series.push(Series::new("θ semi-implicit Euler model (1 step/tick)", e, colors::EXTRA[0], Style::Points));
+                th.series.push(Series::new(
+                    "θ semi-implicit Euler model (1 step/tick)",
+                    e,
+                    colors::EXTRA[0],
+                    Style::Points,
+                ));
             }
         }
-        th.series.push(Series::new(format!("θ ODE, {label}"), theta(&a), c, Style::Line));
+        th.series.push(Series::new(
+            format!("θ ODE, {label}"),
+            theta(&a),
+            c,
+            Style::Line,
+        ));
         tq.series.push(Series::new(
             format!("torque, {label}"),
             a.run.samples.iter().map(|s| (s.t_s, s.torque_nm)).collect(),
@@ -522,7 +596,10 @@ fn closed_loop_fig(
                 a.dev.rms_rad, a.dev.peak_rad
             ));
         } else if let Some(last) = fig.caption.last_mut() {
-            last.push_str(&format!(" {label}: RMS {:.2e}, peak {:.2e} rad.", a.dev.rms_rad, a.dev.peak_rad));
+            last.push_str(&format!(
+                " {label}: RMS {:.2e}, peak {:.2e} rad.",
+                a.dev.rms_rad, a.dev.peak_rad
+            ));
         }
     }
     fig.x_range = Some((0.0, secs));
@@ -557,10 +634,18 @@ fn fig9(out: &Path) -> Result<FigReport> {
     };
     for (i, sub) in [1u32, 33].into_iter().enumerate() {
         let label = format!("{sub} substep{}", if sub == 1 { "" } else { "s" });
-        let a = analyse(&RunSpec::new(falling(sub), Law::OpenLoop, UNIT_IMPULSE_NM, secs), &label)?;
+        let a = analyse(
+            &RunSpec::new(falling(sub), Law::OpenLoop, UNIT_IMPULSE_NM, secs),
+            &label,
+        )?;
         if i == 0 {
             if let Some(o) = a.overlays.first() {
-                th.series.push(Series::new("θ theory (double integrator, ZOH)", o.points.clone(), colors::THEORY, Style::Dashed));
+                th.series.push(Series::new(
+                    "θ theory (double integrator, ZOH)",
+                    o.points.clone(),
+                    colors::THEORY,
+                    Style::Dashed,
+                ));
                 let b = match a.run.plant {
                     Plant::FallingBody { b } => b,
                     Plant::Ankle { .. } => f64::NAN,
@@ -571,11 +656,20 @@ fn fig9(out: &Path) -> Result<FigReport> {
                     a.run.impulse_gain
                 ));
                 let last = o.points.last().copied().unwrap_or_default();
-                rep.say(format!("theory: θ̇ after the impulse {:.5} rad/s, θ(5 s) = {:.5} rad", last.1 / last.0.max(1e-9), last.1));
+                rep.say(format!(
+                    "theory: θ̇ after the impulse {:.5} rad/s, θ(5 s) = {:.5} rad",
+                    last.1 / last.0.max(1e-9),
+                    last.1
+                ));
             }
         }
         let c = [colors::ODE, colors::PENETRATION][i];
-        th.series.push(Series::new(format!("θ ODE, {label}"), theta(&a), c, Style::Line));
+        th.series.push(Series::new(
+            format!("θ ODE, {label}"),
+            theta(&a),
+            c,
+            Style::Line,
+        ));
         let last = a.run.samples.last().copied().unwrap_or_default();
         rep.say(format!(
             "ODE {label}: θ(5 s) = {:.5} rad, θ̇ = {:.5} rad/s; {}",
@@ -589,7 +683,10 @@ fn fig9(out: &Path) -> Result<FigReport> {
                 a.dev.rms_rad, a.dev.peak_rad
             ));
         } else if let Some(c) = fig.caption.last_mut() {
-            c.push_str(&format!(" 33 substeps: RMS {:.2e}, peak {:.2e}.", a.dev.rms_rad, a.dev.peak_rad));
+            c.push_str(&format!(
+                " 33 substeps: RMS {:.2e}, peak {:.2e}.",
+                a.dev.rms_rad, a.dev.peak_rad
+            ));
         }
     }
     fig.panels.push(th);
@@ -613,7 +710,9 @@ fn fig10(out: &Path) -> Result<FigReport> {
         false,
     )?;
     let direct = pred(Plant::FallingBody { b }, Law::Gains, PAPER_K, 1.0)?;
-    let run = run_in_process(&RunSpec::new(falling(1), Law::Gains, UNIT_IMPULSE_NM, 2.0).with_gains(PAPER_K))?;
+    let run = run_in_process(
+        &RunSpec::new(falling(1), Law::Gains, UNIT_IMPULSE_NM, 2.0).with_gains(PAPER_K),
+    )?;
     rep.lines.insert(
         0,
         format!(
@@ -681,17 +780,29 @@ fn fig11(out: &Path) -> Result<FigReport> {
     rep.say(format!("ODE stable: {stable}/{n}; theory stable: {th}/{n}"));
     rep.say(format!(
         "theory stable but ODE not: {}",
-        if th_not_ode.is_empty() { "none".into() } else { th_not_ode.join(" ") }
+        if th_not_ode.is_empty() {
+            "none".into()
+        } else {
+            th_not_ode.join(" ")
+        }
     ));
     rep.say(format!(
         "ODE stable but theory not: {}",
-        if ode_not_th.is_empty() { "none".into() } else { ode_not_th.join(" ") }
+        if ode_not_th.is_empty() {
+            "none".into()
+        } else {
+            ode_not_th.join(" ")
+        }
     ));
     if let Some(best) = res
         .rows
         .iter()
         .filter(|r| r.stable && r.settle_time_s.is_some())
-        .min_by(|a, b| a.settle_time_s.unwrap_or(f64::INFINITY).total_cmp(&b.settle_time_s.unwrap_or(f64::INFINITY)))
+        .min_by(|a, b| {
+            a.settle_time_s
+                .unwrap_or(f64::INFINITY)
+                .total_cmp(&b.settle_time_s.unwrap_or(f64::INFINITY))
+        })
     {
         rep.say(format!(
             "fastest 2 % settle: K = [{:.0}, {:.1}] in {:.3} s (RMS vs theory {:.2e} rad)",

@@ -70,7 +70,9 @@ pub fn theta_range(ode: &[(f64, f64)], theory: &[(f64, f64)]) -> (f64, f64) {
     let r = range(ode).unwrap_or((-1.0, 1.0));
     let span = (r.1 - r.0).max(1e-6);
     let (lo, hi) = match range(theory) {
-        Some(t) if t.0 >= r.0 - 1.0 * span && t.1 <= r.1 + 1.0 * span => (r.0.min(t.0), r.1.max(t.1)),
+        Some(t) if t.0 >= r.0 - 1.0 * span && t.1 <= r.1 + 1.0 * span => {
+            (r.0.min(t.0), r.1.max(t.1))
+        }
         _ => (r.0 - 0.3 * span, r.1 + 0.3 * span),
     };
     let s = (hi - lo).max(1e-6);
@@ -95,7 +97,10 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
     let mut theta = Panel {
         y_label: "θ (rad)".into(),
         bands: bands.clone(),
-        y_range: Some(opt.theta_range.unwrap_or_else(|| theta_range(&ode, &all_theory))),
+        y_range: Some(
+            opt.theta_range
+                .unwrap_or_else(|| theta_range(&ode, &all_theory)),
+        ),
         weight: 3,
         ..Panel::default()
     };
@@ -118,9 +123,12 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
         } else {
             String::new()
         };
-        theta
-            .series
-            .push(Series::new(label, o.points.clone(), colors::THEORY, Style::Dashed));
+        theta.series.push(Series::new(
+            label,
+            o.points.clone(),
+            colors::THEORY,
+            Style::Dashed,
+        ));
     }
     fig.panels.push(theta);
 
@@ -140,11 +148,15 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
         if let Some(&(_, u)) = t.last() {
             t.push((last.t_s, u));
         }
-        tp.series
-            .push(Series::new("applied torque (held per tick)", t, colors::TORQUE, Style::Step));
+        tp.series.push(Series::new(
+            "applied torque (held per tick)",
+            t,
+            colors::TORQUE,
+            Style::Step,
+        ));
     }
     if !trace.impulses.is_empty() {
-        let imp: Vec<(f64, f64)> = trace.impulses.iter().copied().collect();
+        let imp: Vec<(f64, f64)> = trace.impulses.to_vec();
         tp.series.push(Series::new(
             if trace.impulses_inferred {
                 "impulse (inferred)"
@@ -190,15 +202,21 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
         m.peak_t_s,
         m.settle_rad,
         m.settle_time_s
-            .map_or("not settled".to_string(), |t| format!("{t:.3} s after the impulse")),
+            .map_or("not settled".to_string(), |t| format!(
+                "{t:.3} s after the impulse"
+            )),
         if m.stable { "yes" } else { "no" }
     ));
     fig
 }
 
-
 /// Analyse `trace`, render it to `png` (and `svg`), and return the text summary.
-pub fn plot_trace(trace: &Trace, png: &Path, svg: Option<&Path>, opt: &PlotOptions) -> Result<String> {
+pub fn plot_trace(
+    trace: &Trace,
+    png: &Path,
+    svg: Option<&Path>,
+    opt: &PlotOptions,
+) -> Result<String> {
     let m = metrics(trace, opt.settle_rad);
     let (ov, notes) = overlays(trace);
     let fig = trace_figure(trace, &ov, &m, opt);
@@ -238,7 +256,10 @@ mod tests {
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
         let svg_text = std::fs::read_to_string(&svg).unwrap();
         assert!(svg_text.contains("<svg") && svg_text.contains("θ (rad)"));
-        assert!(s.contains("peak |θ|") && s.contains("theory:") && s.contains("gains"), "{s}");
+        assert!(
+            s.contains("peak |θ|") && s.contains("theory:") && s.contains("gains"),
+            "{s}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -610,8 +610,10 @@ mod tests {
 
     #[test]
     fn unstable_run_is_flagged_not_an_error() {
-        let spec =
-            RunSpec::new(ankle(1, false), Law::Gains, 1.0, 5.0).with_gains([-500.0, 0.0]);
+        let spec = RunSpec {
+            divergence_rad: 10.0,
+            ..RunSpec::new(ankle(1, false), Law::Gains, 1.0, 5.0).with_gains([-500.0, 0.0])
+        };
         let r = run_in_process(&spec).unwrap();
         assert!(r.diverged.is_some(), "{:?}", r.samples.last());
     }

@@ -20,7 +20,8 @@ use crate::{LabError, Result};
 /// Parse `a:b:n` into `n` evenly spaced values from `a` to `b` inclusive (`n = 1` → `[a]`), or a
 /// single number.
 pub fn parse_range(s: &str) -> Result<Vec<f64>> {
-    let bad = |why: &str| LabError::input(format!("range '{s}': {why} (expected a:b:n or a number)"));
+    let bad =
+        |why: &str| LabError::input(format!("range '{s}': {why} (expected a:b:n or a number)"));
     let parts: Vec<&str> = s.split(':').map(str::trim).collect();
     let num = |p: &str| -> Result<f64> {
         p.parse::<f64>()
@@ -205,11 +206,9 @@ pub fn run_sweep<F: Fn(usize) + Sync>(spec: &SweepSpec, progress: F) -> Result<S
         };
         let (ov, _) = overlays(&trace);
         let d = total_deviation(&ov);
-        let (rho, th_stable) = ov
-            .first()
-            .map_or((f64::NAN, false), |o| {
-                (o.prediction.spectral_radius, o.prediction.stable)
-            });
+        let (rho, th_stable) = ov.first().map_or((f64::NAN, false), |o| {
+            (o.prediction.spectral_radius, o.prediction.stable)
+        });
         let c = s.scenario.common();
         rows.push(SweepRow {
             k1: s.params.k[0],
@@ -259,7 +258,8 @@ pub fn write_csv(rows: &[SweepRow], path: &Path) -> Result<()> {
             r.diverged.to_string(),
         ])?;
     }
-    w.flush().map_err(crate::io_err(format!("write {}", path.display())))?;
+    w.flush()
+        .map_err(crate::io_err(format!("write {}", path.display())))?;
     Ok(())
 }
 
@@ -313,7 +313,11 @@ pub fn heatmap(rows: &[SweepRow], combo: (u32, f64, f64), what: HeatValue) -> He
     let (value_label, log, crossed) = match what {
         HeatValue::SettleTime => ("settle time (s)", false, "ODE unstable / not settled"),
         HeatValue::PeakTheta => ("peak |θ| (rad)", true, "diverged"),
-        HeatValue::RmsVsTheory => ("RMS θ ODE − theory (rad)", true, "theory unstable or diverged"),
+        HeatValue::RmsVsTheory => (
+            "RMS θ ODE − theory (rad)",
+            true,
+            "theory unstable or diverged",
+        ),
     };
     let n_stable = sel.iter().filter(|r| r.stable).count();
     let n_th = sel.iter().filter(|r| r.theory_stable).count();
@@ -335,16 +339,14 @@ pub fn heatmap(rows: &[SweepRow], combo: (u32, f64, f64), what: HeatValue) -> He
         values,
         log,
         marks: vec![(320.0, 25.0, " paper K".into())],
-        caption: vec![
-            format!(
-                "{} runs: ODE stable {}, theory stable {}, ODE and theory disagree on {}. Grey × = {}.",
-                sel.len(),
-                n_stable,
-                n_th,
-                disagree,
-                crossed
-            ),
-        ],
+        caption: vec![format!(
+            "{} runs: ODE stable {}, theory stable {}, ODE and theory disagree on {}. Grey × = {}.",
+            sel.len(),
+            n_stable,
+            n_th,
+            disagree,
+            crossed
+        )],
         size: (1100, 820),
     }
 }
@@ -364,7 +366,10 @@ mod tests {
             assert!(e.to_string().contains(bad), "{e}");
             assert_eq!(e.exit_code(), 2);
         }
-        assert_eq!(parse_list::<u32>("1, 10,33", "substeps").unwrap(), vec![1, 10, 33]);
+        assert_eq!(
+            parse_list::<u32>("1, 10,33", "substeps").unwrap(),
+            vec![1, 10, 33]
+        );
         assert!(parse_list::<u32>("1,x", "substeps").is_err());
     }
 
@@ -379,7 +384,7 @@ mod tests {
             cfm: vec![1e-10],
             impulse_nm: 1.0,
             duration_s: 2.0,
-            settle_rad: 0.01,
+            settle_rad: f64::NAN,
             threads: 2,
         };
         let res = run_sweep(&spec, |_| {}).unwrap();

@@ -51,6 +51,7 @@ const READ_ONLY: &[&str] = &[
     "stepper",
     "max_torque_nm",
     "max_velocity_rad_s",
+    "plant_b",
 ];
 
 /// A request from a service to the tick loop.
@@ -106,7 +107,11 @@ fn stamp_of(sim_time_s: f64) -> Time {
     Time::from_secs_f64(sim_time_s).unwrap_or(Time::ZERO)
 }
 
-fn declared_parameters(cfg: &SimConfig, joint: &str) -> Vec<(&'static str, ParameterValue)> {
+fn declared_parameters(
+    cfg: &SimConfig,
+    joint: &str,
+    plant: sim_core::Plant,
+) -> Vec<(&'static str, ParameterValue)> {
     use ParameterValue::*;
     let common = match &cfg.scenario {
         sim_core::ScenarioConfig::Ankle(a) => &a.common,
@@ -161,6 +166,10 @@ fn declared_parameters(cfg: &SimConfig, joint: &str) -> Vec<(&'static str, Param
         ("max_torque_nm", Double(cfg.max_torque_nm)),
         ("max_velocity_rad_s", Double(cfg.max_velocity_rad_s)),
     ];
+    if let sim_core::Plant::FallingBody { b } = plant {
+        // What `controller_node --scenario falling_body --b B` needs.
+        p.push(("plant_b", Double(b)));
+    }
     if let sim_core::ScenarioConfig::Ankle(a) = &cfg.scenario {
         p.push(("mass_kg", Double(a.mass_kg)));
         p.push(("length_m", Double(a.length_m)));
@@ -327,7 +336,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
 
     let ctx = msgs::ros_context().context("ROS context")?;
     let mut opts = NodeOptions::new().enable_rosout(true);
-    for (name, value) in declared_parameters(&cfg, joint) {
+    for (name, value) in declared_parameters(&cfg, joint, scenario.plant()) {
         opts = opts.declare_parameter(name, value);
     }
     let v_shared = Arc::clone(&shared);
@@ -405,6 +414,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         sim.cfg.substeps,
         sim.cfg.active
     );
+    info!("plant: {:?}", sim.scenario.plant());
     sim.publish_active();
     let result = sim.run_loop(&ctl_rx, &commands);
     sim.write_log()?;

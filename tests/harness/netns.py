@@ -337,3 +337,56 @@ if __name__ == "__main__":
         _agent_main(int(sys.argv[2]), sys.argv[3])
     else:
         sys.exit("usage: python -m harness.netns agent DOMAIN NAME")
+
+
+# -- a ROS domain nobody on this host is using -----------------------------------
+
+_DOMAIN_LOCKS: dict[int, object] = {}
+
+
+def free_domain(lo: int = 1, hi: int = 101, attempts: int = 200) -> int:
+    """A ROS_DOMAIN_ID in [lo, hi] whose RTPS ports nobody on this host holds
+    right now (discovery multicast 7400+250·d and participant 0's unicast
+    7410+250·d, probed by binding them without SO_REUSEADDR), also locked
+    against other users of this function (flock on /tmp/stack-domains/<d>)
+    until the process exits or :func:`release_domain`. Other test sessions on
+    a shared machine pick domains without looking; this keeps our tests out
+    of theirs (and theirs out of ours while our participants hold the ports)."""
+    import fcntl
+    import random
+    import socket
+
+    lockdir = Path("/tmp/stack-domains")
+    lockdir.mkdir(exist_ok=True)
+    rng = random.Random(os.getpid() ^ time.time_ns())
+    for _ in range(attempts):
+        d = rng.randint(lo, hi)
+        if d in _DOMAIN_LOCKS:
+            continue
+        f = open(lockdir / str(d), "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        busy = False
+        for port in (7400 + 250 * d, 7410 + 250 * d, 7411 + 250 * d):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                busy = True
+            finally:
+                s.close()
+        if busy:
+            f.close()
+            continue
+        _DOMAIN_LOCKS[d] = f
+        return d
+    raise RuntimeError(f"no free ROS domain in [{lo}, {hi}]")
+
+
+def release_domain(d: int) -> None:
+    f = _DOMAIN_LOCKS.pop(d, None)
+    if f is not None:
+        f.close()

@@ -92,7 +92,8 @@ struct Cli {
 }
 
 fn law_arg(s: &str) -> lab::Result<Law> {
-    s.parse().map_err(|e: control::ControlError| LabError::input(format!("--law: {e}")))
+    s.parse()
+        .map_err(|e: control::ControlError| LabError::input(format!("--law: {e}")))
 }
 
 fn params_from(cli: &Cli) -> lab::Result<LawParams> {
@@ -109,7 +110,11 @@ fn params_from(cli: &Cli) -> lab::Result<LawParams> {
             .map_err(|_| LabError::input(format!("--k '{k}' is not K1,K2")))?;
         match v.as_slice() {
             [a, b] if a.is_finite() && b.is_finite() => p.k = [*a, *b],
-            _ => return Err(LabError::input(format!("--k '{k}' must be two finite numbers K1,K2"))),
+            _ => {
+                return Err(LabError::input(format!(
+                    "--k '{k}' must be two finite numbers K1,K2"
+                )))
+            }
         }
     }
     Ok(p)
@@ -117,11 +122,17 @@ fn params_from(cli: &Cli) -> lab::Result<LawParams> {
 
 fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
     let mut sc = match cli.scenario.unwrap_or(Scenario::Ankle) {
-        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig { ground: !cli.no_ground, ..AnkleConfig::default() }),
+        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig {
+            ground: !cli.no_ground,
+            ..AnkleConfig::default()
+        }),
         Scenario::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
     };
     if !(cli.rate.is_finite() && cli.rate > 0.0) {
-        return Err(LabError::input(format!("--rate must be > 0, got {}", cli.rate)));
+        return Err(LabError::input(format!(
+            "--rate must be > 0, got {}",
+            cli.rate
+        )));
     }
     let c = sc.common_mut();
     c.substeps = cli.substeps;
@@ -138,11 +149,19 @@ fn run(cli: &Cli) -> lab::Result<String> {
         ..PlotOptions::default()
     };
     if !(cli.settle_rad.is_finite() && cli.settle_rad > 0.0) {
-        return Err(LabError::input(format!("--settle-rad must be > 0, got {}", cli.settle_rad)));
+        return Err(LabError::input(format!(
+            "--settle-rad must be > 0, got {}",
+            cli.settle_rad
+        )));
     }
     let (trace, default_out): (Trace, PathBuf) = if cli.run {
         let sc = scenario_of(cli)?;
-        let law = cli.law.as_deref().map(law_arg).transpose()?.unwrap_or(Law::Gains);
+        let law = cli
+            .law
+            .as_deref()
+            .map(law_arg)
+            .transpose()?
+            .unwrap_or(Law::Gains);
         let impulses = parse_impulses(cli.impulse_at.as_deref().unwrap_or("0:1"))?;
         let switches = parse_switches(cli.switch_at.as_deref().unwrap_or(""), &params)?;
         let spec = RunSpec {
@@ -158,19 +177,36 @@ fn run(cli: &Cli) -> lab::Result<String> {
         };
         let label = format!(
             "in-process lockstep run ({}, {} substep{})",
-            if joint == "ankle" { "ankle" } else { "falling body" },
+            if joint == "ankle" {
+                "ankle"
+            } else {
+                "falling body"
+            },
             cli.substeps,
             if cli.substeps == 1 { "" } else { "s" }
         );
-        (Trace::from_run(&r, label, joint), PathBuf::from("out/plots/run.png"))
+        (
+            Trace::from_run(&r, label, joint),
+            PathBuf::from("out/plots/run.png"),
+        )
     } else {
-        let path = cli.bag.clone().ok_or_else(|| LabError::input("give a bag folder or --run"))?;
+        let path = cli
+            .bag
+            .clone()
+            .ok_or_else(|| LabError::input("give a bag folder or --run"))?;
         let bag = read_bag(&path)?;
         for w in &bag.warnings {
             eprintln!("plot: warning: {w}");
         }
         let mut law_of = Vec::new();
-        for item in cli.law_of.as_deref().unwrap_or("").split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        for item in cli
+            .law_of
+            .as_deref()
+            .unwrap_or("")
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+        {
             let (n, l) = item
                 .split_once('=')
                 .ok_or_else(|| LabError::input(format!("--law-of '{item}' is not NAME=LAW")))?;
@@ -178,10 +214,12 @@ fn run(cli: &Cli) -> lab::Result<String> {
         }
         let plant = match cli.scenario {
             None => None,
-            Some(Scenario::Ankle) => Some(plant_of(&ScenarioConfig::Ankle(AnkleConfig::default()))?),
-            Some(Scenario::FallingBody) => {
-                Some(plant_of(&ScenarioConfig::FallingBody(FallingBodyConfig::default()))?)
+            Some(Scenario::Ankle) => {
+                Some(plant_of(&ScenarioConfig::Ankle(AnkleConfig::default()))?)
             }
+            Some(Scenario::FallingBody) => Some(plant_of(&ScenarioConfig::FallingBody(
+                FallingBodyConfig::default(),
+            ))?),
         };
         let topt = TraceOptions {
             plant,
@@ -192,9 +230,9 @@ fn run(cli: &Cli) -> lab::Result<String> {
             joint: None,
         };
         let trace = bag.to_trace(&topt)?;
-        let name = path
-            .file_name()
-            .map_or("bag".to_string(), |n| n.to_string_lossy().trim_end_matches(".mcap").to_string());
+        let name = path.file_name().map_or("bag".to_string(), |n| {
+            n.to_string_lossy().trim_end_matches(".mcap").to_string()
+        });
         let out = path.with_file_name(format!("{name}.png"));
         (trace, out)
     };

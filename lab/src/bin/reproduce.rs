@@ -32,7 +32,11 @@ fn main() -> ExitCode {
         if f == "all" {
             ids.extend(FIGURES.iter().map(|s| s.to_string()));
         } else {
-            let id = if f.starts_with("fig") { f } else { format!("fig{f}") };
+            let id = if f.starts_with("fig") {
+                f
+            } else {
+                format!("fig{f}")
+            };
             ids.push(id);
         }
     }
@@ -50,7 +54,8 @@ fn main() -> ExitCode {
     for id in &ids {
         match reproduce(id, &cli.out) {
             Ok(rep) => {
-                let files: Vec<String> = rep.files.iter().map(|p| p.display().to_string()).collect();
+                let files: Vec<String> =
+                    rep.files.iter().map(|p| p.display().to_string()).collect();
                 println!("{} → {}", rep.id, files.join(", "));
                 for l in &rep.lines {
                     println!("  {l}");

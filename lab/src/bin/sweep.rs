@@ -9,7 +9,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use lab::sweep::{combos, heatmap, parse_list, parse_range, run_sweep, write_csv, HeatValue, SweepSpec};
+use lab::sweep::{
+    combos, heatmap, parse_list, parse_range, run_sweep, write_csv, HeatValue, SweepSpec,
+};
 use lab::LabError;
 use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
 
@@ -32,7 +34,11 @@ enum Value {
 }
 
 #[derive(Parser, Debug)]
-#[command(name = "sweep", version, about = "Gain sweep K1 x K2 (Fig 11) in parallel in-process lockstep runs → CSV + heat map")]
+#[command(
+    name = "sweep",
+    version,
+    about = "Gain sweep K1 x K2 (Fig 11) in parallel in-process lockstep runs → CSV + heat map"
+)]
 struct Cli {
     /// K₁ grid a:b:n (N·m/rad).
     #[arg(long, default_value = "0:640:10")]
@@ -86,16 +92,23 @@ struct Cli {
 
 fn run(cli: &Cli) -> lab::Result<()> {
     let mut scenario = match cli.scenario {
-        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig { ground: !cli.no_ground, ..AnkleConfig::default() }),
+        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig {
+            ground: !cli.no_ground,
+            ..AnkleConfig::default()
+        }),
         Scenario::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
     };
     scenario.validate()?;
     if !(cli.impulse.is_finite() && cli.duration.is_finite() && cli.duration > 0.0) {
-        return Err(LabError::input("--impulse must be finite and --duration finite and > 0"));
+        return Err(LabError::input(
+            "--impulse must be finite and --duration finite and > 0",
+        ));
     }
     if let Some(s) = cli.settle_rad {
         if !(s.is_finite() && s > 0.0) {
-            return Err(LabError::input(format!("--settle-rad must be > 0, got {s}")));
+            return Err(LabError::input(format!(
+                "--settle-rad must be > 0, got {s}"
+            )));
         }
     }
     let spec = SweepSpec {
@@ -114,10 +127,16 @@ fn run(cli: &Cli) -> lab::Result<()> {
         threads: cli.threads,
     };
     let n = spec.k1.len() * spec.k2.len() * spec.substeps.len() * spec.erp.len() * spec.cfm.len();
-    let bar = if cli.quiet { ProgressBar::hidden() } else { ProgressBar::new(n as u64) };
+    let bar = if cli.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(n as u64)
+    };
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs ({per_sec}, eta {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let res = run_sweep(&spec, |_| bar.inc(1))?;
     bar.finish_and_clear();
@@ -133,8 +152,12 @@ fn run(cli: &Cli) -> lab::Result<()> {
         let png = if all.len() == 1 {
             cli.png.clone()
         } else {
-            let stem = cli.png.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
-            cli.png.with_file_name(format!("{stem}_s{}_erp{}_cfm{}.png", c.0, c.1, c.2))
+            let stem = cli
+                .png
+                .file_stem()
+                .map_or("sweep".into(), |s| s.to_string_lossy().to_string());
+            cli.png
+                .with_file_name(format!("{stem}_s{}_erp{}_cfm{}.png", c.0, c.1, c.2))
         };
         let svg = cli.svg.then(|| png.with_extension("svg"));
         let hm = heatmap(&res.rows, *c, what);
