@@ -41,30 +41,37 @@ say "ROS_DOMAIN_ID=$ROS_DOMAIN_ID; logs in $out/*.log"
 for law in lqr gains open_loop; do
   "$bin/controller_node" --law "$law" 2>"$out/$law.log" & pids+=($!)
 done
-"$bin/record" -o "$out/bag" 2>"$out/record.log" & rec=$!; pids+=($rec)
+"$bin/record" -o "$out/bag" >"$out/record.log" 2>&1 & rec=$!; pids+=($rec)
 # The sim waits for its 4 subscribers (3 controllers + the recorder), so the
-# bag holds the run from t = 0.
-"$bin/sim_node" --active lqr --duration 16 --wait-subscribers 4 2>"$out/sim.log" & sim=$!; pids+=($sim)
+# bag holds the run from t = 0. It runs until we stop it at the end.
+"$bin/sim_node" --active lqr --wait-subscribers 4 2>"$out/sim.log" & sim=$!; pids+=($sim)
 say "sim_node (ankle, 30 Hz) + controllers lqr, gains, open_loop + recorder started; lqr in charge"
 
+# `ros2 impulse` waits for the sim to acknowledge (Fast DDS acks ride on its
+# heartbeat, ~2.5 s), so it runs in the background and the timeline stays put.
+impulse() { "$ros2" impulse "$1" >>"$out/impulses.log" 2>&1 & jobs_bg+=($!); }
+jobs_bg=()
 sleep 3
 say "impulse: 3 N·m about the hinge for one tick (0.1 N·m·s) -> lqr catches it"
-"$ros2" impulse 3.0 >/dev/null
-sleep 3
+impulse 3.0
+sleep 4
 say "swap: ros2 param set /sim active_controller gains"
 "$ros2" param set /sim active_controller gains
 sleep 1
 say "impulse: 3 N·m again -> the paper's K = [320, 25] catches it faster"
-"$ros2" impulse 3.0 >/dev/null
-sleep 3
+impulse 3.0
+sleep 4
 say "swap to an unknown controller is refused:"
 "$ros2" param set /sim active_controller pid || true
 say "swap: open_loop, then a small push -> it falls to the ground"
 "$ros2" param set /sim active_controller open_loop
-"$ros2" impulse 0.5 >/dev/null
-wait "$sim" || { echo "sim_node failed; see $out/sim.log" >&2; exit 1; }
-say "sim finished; closing the bag"
+impulse 0.5
+sleep 4
+for j in "${jobs_bg[@]}"; do wait "$j" || echo "an impulse was not acknowledged (see $out/impulses.log)" >&2; done
+kill -INT "$sim"; wait "$sim" || { echo "sim_node failed; see $out/sim.log" >&2; exit 1; }
+say "sim stopped; closing the bag"
 kill -INT "$rec"; wait "$rec" || true
+grep -h RECORDED "$out/record.log" || true
 
 say "plot: $out/demo.png (+ .svg) from the bag, with the discrete-theory overlay"
 "$bin/plot" "$out/bag" -o "$out/demo.png" --svg

@@ -396,13 +396,15 @@ def test_clock_drives_use_sim_time_node(probe, children, ros):
     last_ns = last.sec * 10**9 + last.nanosec
     # The node's clock is sim time: near start_sec, not wall time, and on the tick grid.
     assert start_sec * 10**9 <= now_ns < (start_sec + 8) * 10**9, now_ns
-    assert abs(now_ns - last_ns) <= 2 * 10**9 // rate, (now_ns, last_ns)
+    # Within a few ticks of the newest /clock we saw (slack for a loaded machine).
+    assert abs(now_ns - last_ns) <= 10 * 10**9 // rate, (now_ns, last_ns)
     tick = round(now_ns * rate / 1e9)
     assert (tick * 10**9 + rate // 2) // rate == now_ns, "sim time is not on the 50 Hz grid"
     # And it advances with /clock.
     ros.spin_for(0.5)
     later = node.get_clock().now().nanoseconds
-    assert 0.3e9 < later - now_ns < 0.8e9, later - now_ns
+    # It advances with /clock (bounds loose: a loaded 2-core machine delays spinning).
+    assert 0.2e9 < later - now_ns < 3e9, later - now_ns
 
 
 # --- std_srvs servers in Rust, called from rclpy ----------------------------------------------

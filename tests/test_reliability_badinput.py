@@ -179,7 +179,13 @@ def test_malformed_flood_is_rejected_counted_and_applies_nothing(stack, ros_fact
     #    declare lqr lost if the flood starves it of CPU for 3 ticks). Never a
     #    value we fuzzed. (The rclpy recorder of /joint_command is flooded by
     #    our own messages, so the law is the reference, not the recording.)
-    k0, k1 = ros.get_param("lqr", "k")
+    for attempt in range(3):  # parameter-service discovery can be slow on a loaded box
+        try:
+            k0, k1 = ros.get_param("lqr", "k", timeout=10.0)
+            break
+        except TimeoutError:
+            if attempt == 2:
+                raise
     fuzzed = {m.effort[0] for _, m in command_items if not isinstance(m, bytes) and len(m.effort) == 1}
     seq = js.msgs()
     i_first = next(i for i, s in enumerate(js.snapshot()) if s.t >= t_start)
@@ -328,3 +334,14 @@ def test_bad_configuration_exits_nonzero_with_one_clear_line(require_bins, tmp_p
     assert line.startswith(f"{exe}: error: "), line
     for n in needles:
         assert n in line, f"{n!r} not named in: {line}"
+
+
+@pytest.mark.parametrize("exe,args", [
+    ("sim_node", ["--initial-angle-rad", "-0.1", "--duration", "0.2"]),
+    ("sim_node", ["--initial-rate-rad-s", "-0.5", "--duration", "0.2"]),
+])
+def test_negative_numbers_are_values_not_flags(require_bins, exe, args):
+    """`--initial-angle-rad -0.1` is how everyone types it (ros2 run ... --ros-args
+    -p x:=-0.1 aside); clap must take `-0.1` as the value, not as an unknown flag."""
+    r = run_bin(exe, *args)
+    assert r.returncode == 0, f"{exe} {' '.join(args)} -> {r.returncode}: {(r.stderr + r.stdout).strip()[:300]}"

@@ -518,7 +518,11 @@ pub fn markdown(r: &Results) -> String {
         );
     }
     if !r.ode_us_per_tick.is_empty() {
-        let _ = writeln!(s, "ODE cost per control tick (ankle, hinge, ground): | substeps | mean µs | p50 µs | p99 µs |\n|---|---:|---:|---:|");
+        let _ = writeln!(
+            s,
+            "ODE cost per control tick (ankle, hinge, ground on, `Scenario::tick`):\n\n\
+             | substeps | mean µs | p50 µs | p99 µs |\n|---|---:|---:|---:|"
+        );
         let mut v: Vec<&OdeCost> = r.ode_us_per_tick.values().collect();
         v.sort_by_key(|c| c.substeps);
         for c in v {

@@ -264,6 +264,57 @@ mod tests {
     }
 
     #[test]
+    fn plot_of_a_bag_with_a_switch() {
+        use crate::bag::{read_bag, tests::write_bag, TraceOptions};
+        // A real run written as a bag: open loop, impulse at tick 3, gains from tick 15.
+        let spec = RunSpec {
+            impulses: vec![crate::run::Impulse {
+                at_s: 0.1,
+                torque_nm: 3.0,
+            }],
+            switches: crate::run::parse_switches("0.5:gains", &Default::default()).unwrap(),
+            ..RunSpec::new(
+                ScenarioConfig::Ankle(AnkleConfig::default()),
+                Law::OpenLoop,
+                0.0,
+                2.0,
+            )
+        };
+        let r = run_in_process(&spec).unwrap();
+        // effort of message k = torque applied during tick k − 1.
+        let states: Vec<(f64, f64, f64, f64)> = r
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let eff = if k == 0 {
+                    0.0
+                } else {
+                    r.samples[k - 1].torque_nm
+                };
+                (s.t_s, s.theta_rad, s.omega_rad_s, eff)
+            })
+            .collect();
+        let dir = std::env::temp_dir().join(format!("lab_plotbag_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        write_bag(&dir, &states, &[(0, "open_loop"), (15, "gains")], None);
+        let tr = read_bag(&dir)
+            .unwrap()
+            .to_trace(&TraceOptions::default())
+            .unwrap();
+        assert!(tr.impulses_inferred);
+        assert!((tr.impulses[0].0 - 0.1).abs() < 1e-9);
+        assert!((tr.impulses[0].1 - 3.0).abs() < 0.1, "{:?}", tr.impulses);
+        let png = dir.with_extension("png");
+        let s = plot_trace(&tr, &png, None, &PlotOptions::default()).unwrap();
+        assert!(s.contains("gains 0.500–2.000 s"), "{s}");
+        assert!(s.contains("inferred"), "{s}");
+        assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_file(&png);
+    }
+
+    #[test]
     fn runaway_theory_is_clipped_to_the_ode_range() {
         let ode = [(0.0, 0.0), (1.0, 1.5)];
         let th = [(0.0, 0.0), (1.0, 1e6)];

@@ -639,6 +639,56 @@ mod tests {
     }
 
     #[test]
+    fn many_substeps_reproduce_the_zoh_theory() {
+        use crate::analysis::{overlays, total_deviation, Trace};
+        let spec = RunSpec::new(ankle(100, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]);
+        let r = run_in_process(&spec).unwrap();
+        let tr = Trace::from_run(&r, "t", "ankle");
+        let (ov, notes) = overlays(&tr);
+        assert!(notes.is_empty(), "{notes:?}");
+        let d = total_deviation(&ov);
+        let peak = ov[0].points.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+        assert_eq!(d.ticks, 61);
+        // Within 0.2 % RMS / 0.6 % peak of the theory's peak (30 Hz single step: ~12 % / 50 %).
+        assert!(d.rms_rad < 2e-3 * peak, "{d:?} peak {peak}");
+        assert!(d.peak_rad < 6e-3 * peak, "{d:?} peak {peak}");
+        let one = run_in_process(
+            &RunSpec::new(ankle(1, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]),
+        )
+        .unwrap();
+        let d1 = total_deviation(&overlays(&Trace::from_run(&one, "t", "ankle")).0);
+        assert!(d1.rms_rad > 20.0 * d.rms_rad, "{d1:?} vs {d:?}");
+    }
+
+    #[test]
+    fn falling_body_impulse_gain_matches_the_ode() {
+        let sc = ScenarioConfig::FallingBody(FallingBodyConfig::default());
+        let g = impulse_gain(&sc).unwrap();
+        assert!((g - 0.3305).abs() < 5e-4, "{g}");
+        let mut f = FallingBodyConfig::default();
+        f.common.substeps = 50;
+        let r = run_in_process(&RunSpec::new(
+            ScenarioConfig::FallingBody(f),
+            Law::OpenLoop,
+            1.0,
+            1.0,
+        ))
+        .unwrap();
+        let b = match r.plant {
+            CtlPlant::FallingBody { b } => b,
+            CtlPlant::Ankle { .. } => unreachable!(),
+        };
+        // θ̇ after the one-tick impulse = (1/J₂)·τ·h.
+        let want = g * b * 1.0 * spec_h();
+        let got = r.samples.last().unwrap().omega_rad_s;
+        assert!((got - want).abs() < 1e-3 * want, "{got} vs {want}");
+    }
+
+    fn spec_h() -> f64 {
+        1.0 / 30.0
+    }
+
+    #[test]
     fn parsers_name_the_bad_item() {
         assert_eq!(parse_impulses("1:0.5, 0:2").unwrap().len(), 2);
         for bad in ["1", "x:1", "1:y", "-1:1"] {

@@ -263,13 +263,19 @@ class Ros:
         pub = self.publisher(topic)
         return wait_until(lambda: pub.get_subscription_count() >= n, timeout)
 
-    def impulse(self, torque_xyz=(0.0, 1.0, 0.0)) -> None:
+    def impulse(self, torque_xyz=(0.0, 1.0, 0.0), ack_timeout: float = 5.0) -> bool:
+        """Publish one impulse and wait until every matched reader acknowledged
+        it (a reader that matched us late gets it on the writer's resend).
+        Returns False if not acknowledged within `ack_timeout`."""
         from geometry_msgs.msg import WrenchStamped
+        from rclpy.duration import Duration
 
         m = WrenchStamped()
         m.header.frame_id = "world"
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque_xyz)
-        self.publisher("/impulse").publish(m)
+        pub = self.publisher("/impulse")
+        pub.publish(m)
+        return pub.wait_for_all_acked(Duration(seconds=ack_timeout))
 
     # -- parameters -----------------------------------------------------------
     def _param_client(self, node: str):

@@ -138,9 +138,11 @@ def main(argv: list[str] | None = None) -> int:
             if not ros.wait_subscribers("/impulse", 1, timeout=10.0):
                 print("no subscriber on /impulse (is sim_node running on this ROS_DOMAIN_ID?)", file=sys.stderr)
                 return 1
-            ros.impulse((0.0, args.torque, 0.0))
-            time.sleep(0.3)  # let the reliable writer deliver before the node goes away
-            print(f"impulse {args.torque} N·m about +y published")
+            time.sleep(0.5)  # let the sim's reader match us too, not only we it
+            if not ros.impulse((0.0, args.torque, 0.0)):
+                print("impulse published but not acknowledged by every subscriber within 5 s", file=sys.stderr)
+                return 1
+            print(f"impulse {args.torque} N·m about +y published and acknowledged")
         return 0
     except (TimeoutError, KeyboardInterrupt) as e:
         print(f"ros2: {e}", file=sys.stderr)
