@@ -174,26 +174,22 @@ def test_malformed_flood_is_rejected_counted_and_applies_nothing(stack, ros_fact
     assert all(b > a for a, b in zip(stamps, stamps[1:])), "sim time did not advance monotonically"
 
     # 3. Nothing of it was applied: the torque over every tick k is lqr's law
-    #    on state k, u = -(K0·θ_k + K1·ω_k) (recomputed here, bit for bit), or
+    #    on state k, u = -(K0·θ_k + K1·ω_k) (recomputed here from K in lqr's
+    #    start-up log, to 1e-6 relative), or
     #    the held previous torque, or the sim's zero fallback (the watchdog may
     #    declare lqr lost if the flood starves it of CPU for 3 ticks). Never a
     #    value we fuzzed. (The rclpy recorder of /joint_command is flooded by
     #    our own messages, so the law is the reference, not the recording.)
-    for attempt in range(3):  # parameter-service discovery can be slow on a loaded box
-        try:
-            k0, k1 = ros.get_param("lqr", "k", timeout=10.0)
-            break
-        except TimeoutError:
-            if attempt == 2:
-                raise
+    k = fw.gain_from_log(lqr.output())
+    assert k, f"no K in lqr's log: {lqr.output()[:500]}"
     fuzzed = {m.effort[0] for _, m in command_items if not isinstance(m, bytes) and len(m.effort) == 1}
     seq = js.msgs()
     i_first = next(i for i, s in enumerate(js.snapshot()) if s.t >= t_start)
     foreign, sources = [], {"lqr": 0, "held": 0, "zero": 0}
     for prev, cur in zip(seq[i_first - 1:], seq[i_first:]):
         e = cur.effort[0]
-        u = -(k0 * prev.position[0] + k1 * prev.velocity[0])
-        if abs(e - u) <= 1e-12 * max(1.0, abs(u)):
+        u = -(k[0] * prev.position[0] + k[1] * prev.velocity[0])
+        if fw.law_matches(k, prev.position[0], prev.velocity[0], e):
             sources["lqr"] += 1
         elif e == prev.effort[0]:
             sources["held"] += 1
@@ -237,7 +233,7 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
                                   for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
     pub = ros.publisher("/joint_states")
-    assert ros.wait_subscribers("/joint_states", 4)
+    assert ros.wait_subscribers("/joint_states", 4, timeout=30)
     from std_msgs.msg import String
 
     publish_paced(pub, list(fw.malformed_states(rng, N_STATES, "ankle")), 4.0)

@@ -22,6 +22,7 @@ import time
 import pytest
 
 from harness import Stack, bin_dir, diag_status, diag_values, stamp_s, wait_until
+from harness.fuzzwire import gain_from_log, law_matches
 from harness.netns import free_domain, release_domain
 
 RATE = 30.0
@@ -89,12 +90,11 @@ def fresh(diag, timeout: float = 4.0):
 
 def law_sources(states, gains: dict[str, tuple[float, float]]) -> list[str]:
     """Who set the torque over each tick: the controller whose law on the
-    previous state gives the effort (recomputed bit for bit), 'held', 'zero'."""
+    previous state gives the effort (recomputed from K), 'held', 'zero'."""
     out = []
     for prev, cur in zip(states, states[1:]):
         e = cur.effort[0]
-        match = [name for name, (k0, k1) in gains.items()
-                 if abs(e - -(k0 * prev.position[0] + k1 * prev.velocity[0])) <= 1e-12 * abs(e)]
+        match = [name for name, kk in gains.items() if law_matches(kk, prev.position[0], prev.velocity[0], e)]
         if len(match) == 1:
             out.append(match[0])
         elif len(match) > 1:
@@ -116,7 +116,8 @@ def start_loop(stack, ros, active="lqr", *sim_args, laws=("lqr", "gains")):
     diag = ros.record("/diagnostics")
     act = ros.record("/active_controller")
     assert wait_until(lambda: all(heard(diag, n) > 20 for n in laws), 30), f"loop did not start: {cmd_counts(diag)}"
-    k = {law: get_param_retry(ros, law, "k") for law in laws if law in ("lqr", "gains")}
+    k = {law: gain_from_log(ctls[law].output()) for law in laws if law in ("lqr", "gains")}
+    assert all(k.values()), f"no K in the controllers' logs: {k}"
     return sim, ctls, js, cmds, diag, act, k
 
 
@@ -204,7 +205,7 @@ def test_standby_killed_active_unaffected_and_switch_to_it_refused(stack, ros):
     res = ros.set_param("sim", "active_controller", "gains")
     assert not res.successful and "silent" in res.reason, res
     assert [m.data for m in act.msgs()] == ["lqr"]
-    assert ros.get_param("sim", "active_controller") == "lqr"
+    assert get_param_retry(ros, "sim", "active_controller") == "lqr"
 
 
 SWITCH_CASES = [
@@ -246,7 +247,7 @@ def test_controller_killed_during_a_switch_leaves_exactly_one_in_charge(stack, r
     w = diag_values(d, "watchdog")
     status = diag_status(d, "watchdog")
     named = {
-        "parameter": ros.get_param("sim", "active_controller"),
+        "parameter": get_param_retry(ros, "sim", "active_controller"),
         "/active_controller": act.msgs()[-1].data,
         "diagnostics": w["active_controller"],
     }

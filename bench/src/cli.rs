@@ -39,7 +39,7 @@ pub struct Cli {
     /// Run the children (sim and controllers alike) under SCHED_FIFO with this priority (root).
     #[arg(long)]
     pub rt_prio: Option<u8>,
-    /// Set the children's timer slack (ns; Linux default 50000) before exec.
+    /// The sim's tick-thread timer slack, ns (sim_node's --timer-slack-ns; its default is 1).
     #[arg(long)]
     pub timer_slack_ns: Option<u64>,
     /// Run only these sections (comma list of: ode, inproc, 30, 1k, search, max, lockstep).

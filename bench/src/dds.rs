@@ -230,6 +230,10 @@ pub fn run_segment(
     ]
     .map(String::from)
     .to_vec();
+    let mut args = args;
+    if let Some(ns) = env.sched.timer_slack_ns {
+        args.extend(["--timer-slack-ns".to_owned(), ns.to_string()]);
+    }
     let mut sim = Child::spawn(
         "sim",
         &env.bin_dir.join("sim_node"),

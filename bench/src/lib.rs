@@ -18,7 +18,7 @@
 //! after warm-up), [`logs`] (parsing the latency CSV and log lines), [`stats`] (percentiles),
 //! [`dds`] (one segment / one lockstep run), [`plan`] (the whole run, alternation, rate search),
 //! [`report`] (JSON, table, README section).
-#![deny(unsafe_op_in_unsafe_fn)]
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod cli;

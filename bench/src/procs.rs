@@ -62,7 +62,7 @@ pub fn sleep_checked(d: Duration) -> anyhow::Result<()> {
 pub struct Sched {
     /// SCHED_FIFO priority (1..=99), if any.
     pub rt_prio: Option<u8>,
-    /// Timer slack in ns (`PR_SET_TIMERSLACK`), if any.
+    /// Timer slack of the sim's tick thread, ns (passed as `--timer-slack-ns`).
     pub timer_slack_ns: Option<u64>,
 }
 
@@ -91,38 +91,21 @@ impl Child {
         let log_path = log_dir.join(format!("{name}.log"));
         let out = File::create(&log_path).with_context(|| format!("{}", log_path.display()))?;
         let err = out.try_clone()?;
-        let mut cmd = Command::new(program);
-        cmd.args(args)
+        // No `unsafe` pre-exec hook: util-linux does it. `setpriv --pdeathsig KILL`
+        // kills the child if the bench dies; `chrt -f P` runs it under SCHED_FIFO.
+        // Both exec in place, so the pid (and process group) is the program's.
+        let mut cmd = Command::new("setpriv");
+        cmd.args(["--pdeathsig", "KILL", "--"]);
+        if let Some(p) = sched.rt_prio {
+            cmd.args(["chrt", "-f", &p.to_string()]);
+        }
+        cmd.arg(program)
+            .args(args)
             .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
             .process_group(0);
-        // SAFETY: the closure runs between fork and exec and only makes async-signal-safe
-        // system calls (prctl, sched_setscheduler) on plain integers / a stack struct.
-        unsafe {
-            cmd.pre_exec(move || {
-                libc::prctl(
-                    libc::PR_SET_PDEATHSIG,
-                    libc::SIGKILL as libc::c_ulong,
-                    0,
-                    0,
-                    0,
-                );
-                if let Some(ns) = sched.timer_slack_ns {
-                    libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0);
-                }
-                if let Some(p) = sched.rt_prio {
-                    let param = libc::sched_param {
-                        sched_priority: libc::c_int::from(p),
-                    };
-                    if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
-                        return Err(std::io::Error::last_os_error());
-                    }
-                }
-                Ok(())
-            });
-        }
         let child = cmd
             .spawn()
             .with_context(|| format!("starting {name} ({})", program.display()))?;
@@ -152,14 +135,14 @@ impl Child {
         self.try_status().is_none()
     }
 
-    /// Send `sig` to its process group.
-    pub fn signal(&mut self, sig: libc::c_int) {
+    /// Send `sig` (a name: "INT", "KILL", ...) to its process group, via kill(1).
+    pub fn signal(&mut self, sig: &str) {
         if self.alive() {
-            // SAFETY: kill(2) with a negative pid (our child's own process group) and a valid
-            // signal number has no memory-safety preconditions.
-            unsafe {
-                libc::kill(-(self.child.id() as libc::pid_t), sig);
-            }
+            let _ = Command::new("kill")
+                .args(["-s", sig, "--", &format!("-{}", self.child.id())])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status();
         }
     }
 
@@ -179,11 +162,11 @@ impl Child {
 
     /// SIGINT, then SIGKILL after `grace`. Returns the exit status.
     pub fn stop(&mut self, grace: Duration) -> Option<ExitStatus> {
-        self.signal(libc::SIGINT);
+        self.signal("INT");
         if let Some(s) = self.wait_timeout(grace) {
             return Some(s);
         }
-        self.signal(libc::SIGKILL);
+        self.signal("KILL");
         self.wait_timeout(Duration::from_secs(5))
     }
 
@@ -274,13 +257,17 @@ pub fn sample_proc(pid: u32) -> Option<ProcSample> {
 
 /// Clock ticks per second for `/proc/PID/stat` times.
 pub fn clk_tck() -> f64 {
-    // SAFETY: sysconf has no preconditions.
-    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    if t > 0 {
-        t as f64
-    } else {
-        100.0
-    }
+    static TCK: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *TCK.get_or_init(|| {
+        Command::new("getconf")
+            .arg("CLK_TCK")
+            .output()
+            .ok()
+            .and_then(|o| String::from_utf8(o.stdout).ok())
+            .and_then(|s| s.trim().parse::<f64>().ok())
+            .filter(|t| *t > 0.0)
+            .unwrap_or(100.0) // Linux's USER_HZ on every mainstream architecture
+    })
 }
 
 /// CPU% (of one core) and max RSS over the samples taken at or after `from`.

@@ -116,6 +116,12 @@ pub struct Cli {
     /// Write per-tick timing (latency, lateness, source) as CSV at exit.
     #[arg(long)]
     pub latency_log: Option<PathBuf>,
+    /// Timer slack of the tick thread, ns (Linux default 50000; 1 = wake on time).
+    #[arg(long)]
+    pub timer_slack_ns: Option<u64>,
+    /// Busy-wait the last N µs before each tick instead of sleeping (real-time mode).
+    #[arg(long)]
+    pub busy_wait_us: Option<u64>,
 
     // Scenario parameters.
     /// Ankle: sphere mass, kg.
@@ -192,6 +198,8 @@ pub struct SimConfig {
     pub max_velocity_rad_s: f64,
     pub latency_log: Option<PathBuf>,
     pub wait_subscribers: u32,
+    pub timer_slack_ns: u64,
+    pub busy_wait_us: u64,
 }
 
 impl SimConfig {
@@ -429,6 +437,17 @@ impl SimConfig {
                 .unwrap_or(1000.0),
         )?;
 
+        let timer_slack_ns = cli
+            .timer_slack_ns
+            .or(f.u32("timer_slack_ns")?.map(u64::from))
+            .unwrap_or(1);
+        let busy_wait_us = cli
+            .busy_wait_us
+            .or(f.u32("busy_wait_us")?.map(u64::from))
+            .unwrap_or(0);
+        if busy_wait_us as f64 >= period_s * 1e6 {
+            return Err(bad("busy_wait_us", "must be shorter than the period"));
+        }
         let wait_subscribers = cli
             .wait_subscribers
             .or(f.u32("wait_subscribers")?)
@@ -559,6 +578,8 @@ impl SimConfig {
             max_velocity_rad_s,
             latency_log: cli.latency_log.clone(),
             wait_subscribers,
+            timer_slack_ns,
+            busy_wait_us,
         })
     }
 }

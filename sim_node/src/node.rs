@@ -1205,6 +1205,10 @@ impl Sim {
         commands: &Subscription<JointState>,
     ) -> anyhow::Result<()> {
         self.wait_for_subscribers()?;
+        if let Err(e) = crate::timing::set_main_thread_timer_slack_ns(self.cfg.timer_slack_ns) {
+            warn!("could not set the tick thread's timer slack: {e}");
+        }
+        let spin = Duration::from_micros(self.cfg.busy_wait_us);
         let stream = commands.async_stream();
         let mut stream = std::pin::pin!(stream);
         let mut paused = false;
@@ -1221,7 +1225,7 @@ impl Sim {
                     }
                     let (g, k) = grid.as_mut().expect("real-time grid");
                     let due = g.due(*k);
-                    sleep_until(due);
+                    sleep_until(due, spin);
                     let lateness = g.lateness(*k, Instant::now());
                     self.shared
                         .stats
@@ -1291,7 +1295,7 @@ impl Sim {
                     }
                     if let Some((g, k)) = pace.as_mut() {
                         *k += 1;
-                        sleep_until(g.due(*k));
+                        sleep_until(g.due(*k), Duration::ZERO);
                     }
                 }
             }

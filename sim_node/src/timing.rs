@@ -42,13 +42,30 @@ impl Grid {
     }
 }
 
-/// Sleep until `deadline`. `thread::sleep` rounds up to the kernel's timer
-/// slack (~50 µs here), which is what the jitter numbers in the README show.
-pub fn sleep_until(deadline: Instant) {
+/// Sleep until `deadline`, the last `spin` of it busy-waiting: `thread::sleep`
+/// wakes late by the thread's timer slack plus the scheduler's wake-up time
+/// (p50 ≈ 90 µs here at the default 50 µs slack), and a short spin absorbs it
+/// at the cost of that much CPU per tick. `spin = 0` only sleeps.
+pub fn sleep_until(deadline: Instant, spin: Duration) {
     let now = Instant::now();
-    if deadline > now {
-        std::thread::sleep(deadline - now);
+    if deadline <= now {
+        return;
     }
+    let wake = deadline.checked_sub(spin).unwrap_or(now);
+    if wake > now {
+        std::thread::sleep(wake - now);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
+/// Set the main thread's timer slack (ns) through procfs, without `unsafe`:
+/// Linux rounds every sleep of a thread up by its slack (50 µs by default).
+/// `/proc/self/timerslack_ns` is the thread-group leader's, i.e. the main
+/// thread's — where the tick loop runs; threads started later inherit it.
+pub fn set_main_thread_timer_slack_ns(ns: u64) -> std::io::Result<()> {
+    std::fs::write("/proc/self/timerslack_ns", ns.max(1).to_string())
 }
 
 #[cfg(test)]
@@ -75,6 +92,26 @@ mod tests {
             g.lateness(1, t0 + Duration::from_millis(12)),
             Duration::from_millis(2)
         );
+    }
+
+    #[test]
+    fn sleep_until_with_a_spin_tail_is_never_early() {
+        for spin_us in [0, 200] {
+            let deadline = Instant::now() + Duration::from_millis(2);
+            sleep_until(deadline, Duration::from_micros(spin_us));
+            assert!(Instant::now() >= deadline);
+        }
+    }
+
+    #[test]
+    fn timer_slack_can_be_set_on_linux() {
+        if std::path::Path::new("/proc/self/timerslack_ns").exists() {
+            let before = std::fs::read_to_string("/proc/self/timerslack_ns").unwrap();
+            set_main_thread_timer_slack_ns(1).unwrap();
+            let v = std::fs::read_to_string("/proc/self/timerslack_ns").unwrap();
+            assert_eq!(v.trim(), "1");
+            std::fs::write("/proc/self/timerslack_ns", before.trim()).unwrap();
+        }
     }
 
     #[test]

@@ -261,6 +261,22 @@ def spray_udp(rng: random.Random, ports: list[int], count: int, host: str = "127
     return sent
 
 
+def gain_from_log(log: str) -> tuple[float, float] | None:
+    """K of a torque-feedback controller from its start-up line
+    (`("k", "[18.692054640, 5.960980610]")`), to 9 decimals: enough to tell
+    which law set a torque (compare with a 1e-6 relative tolerance) without a
+    parameter-service round trip."""
+    import re
+
+    m = re.search(r'\("k", "\[([-0-9.e+]+), ([-0-9.e+]+)\]"\)', log)
+    return (float(m.group(1)), float(m.group(2))) if m else None
+
+
+def law_matches(k: tuple[float, float], theta: float, omega: float, effort: float, rel: float = 1e-6) -> bool:
+    u = -(k[0] * theta + k[1] * omega)
+    return abs(effort - u) <= rel * max(abs(u), abs(effort)) + 1e-300
+
+
 def vm_rss_kb(pid: int) -> int:
     with open(f"/proc/{pid}/status") as f:
         for line in f:

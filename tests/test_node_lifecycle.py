@@ -1,0 +1,107 @@
+"""Node lifecycle and tooling around the loop: clean shutdown, params files,
+services under full-speed lockstep, and a real run recorded and plotted."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from harness import binary, wait_until
+
+
+def test_sigint_and_sigterm_stop_every_node_within_a_second_with_exit_0(stack, ros):
+    c = stack.controller("gains")
+    s = stack.sim("--active", "gains")
+    assert wait_until(lambda: len(ros.record("/joint_command").msgs()) > 10, 15.0)
+    for proc, sig in ((s, signal.SIGTERM), (c, signal.SIGINT)):
+        t0 = time.monotonic()
+        proc.signal(sig)
+        rc = proc.wait(5.0)
+        took = time.monotonic() - t0
+        assert rc == 0, f"{proc.name} exited {rc}\n{proc.output()}"
+        assert took < 1.0, f"{proc.name} took {took:.2f} s to stop"
+
+
+def test_params_file_is_read_and_served(stack, ros, tmp_path):
+    p = tmp_path / "params.yaml"
+    p.write_text(
+        "sim:\n  ros__parameters:\n    rate_hz: 50.0\n    substeps: 10\n    command_timeout_ticks: 5\n"
+        "stiff:\n  ros__parameters:\n    k: [400.0, 30.0]\n"
+    )
+    stack.controller("gains", "--params-file", p, name="stiff")
+    stack.sim("--params-file", p, "--active", "stiff")
+    assert ros.get_param("/sim", "rate_hz") == 50.0
+    assert ros.get_param("/sim", "substeps") == 10
+    assert ros.get_param("/sim", "command_timeout_ticks") == 5
+    assert ros.get_param("/stiff", "k") == [400.0, 30.0]
+    states = ros.record("/joint_states")
+    assert wait_until(lambda: len(states.msgs()) > 30, 10.0)
+    st = [s.msg.header.stamp for s in states.snapshot()[-10:]]
+    ns = [t.sec * 1_000_000_000 + t.nanosec for t in st]
+    assert all(b - a == 20_000_000 for a, b in zip(ns, ns[1:])), ns  # 50 Hz grid
+
+
+def test_bad_config_exits_2_with_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sim: [oops\n")
+    cases = [
+        (["sim_node", "--erp", "1.5"], "erp"),
+        (["sim_node", "--params-file", str(bad)], "malformed"),
+        (["controller_node", "--law", "pid"], "pid"),
+    ]
+    for args, needle in cases:
+        r = subprocess.run([str(binary(args[0])), *args[1:]], capture_output=True, text=True, timeout=20)
+        assert r.returncode == 2, (args, r.returncode, r.stderr)
+        lines = [l for l in r.stderr.splitlines() if l.strip()]
+        assert len(lines) == 1 and needle in lines[0], (args, r.stderr)
+
+
+def test_services_and_parameters_answer_while_lockstep_runs_flat_out(stack, ros):
+    stack.controller("gains")
+    sim = stack.sim("--mode", "lockstep", "--active", "gains")  # no duration: runs until stopped
+    clock = ros.record("/clock")
+    assert wait_until(lambda: len(clock.msgs()) > 100, 15.0), "lockstep did not start"
+    for _ in range(5):
+        t0 = time.monotonic()
+        assert ros.get_param("/sim", "active_controller") == "gains"
+        assert time.monotonic() - t0 < 2.0
+    t0 = time.monotonic()
+    r = ros.call("/sim/pause", "std_srvs/srv/SetBool", data=True)
+    assert r.success and time.monotonic() - t0 < 2.0
+    time.sleep(0.3)
+    n = len(clock.msgs())
+    time.sleep(0.5)
+    assert len(clock.msgs()) == n, "/clock advanced while paused"
+    assert ros.call("/sim/pause", "std_srvs/srv/SetBool", data=False).success
+    assert wait_until(lambda: len(clock.msgs()) > n + 100, 5.0)
+    assert sim.alive()
+
+
+def test_a_real_lockstep_run_recorded_reads_back_and_plots(stack, ros, tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "run"
+    stack.controller("gains")
+    rec = stack.start("record", "record", "-o", bag)
+    sim = stack.sim("--mode", "lockstep", "--active", "gains", "--duration", "3",
+                    "--impulse-at", "0.5:2.0", "--real-time-factor", "4", "--wait-subscribers", "2")
+    assert sim.wait(60.0) == 0, sim.output()
+    time.sleep(0.5)
+    assert rec.stop() == 0, rec.output()
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: 0 for c in reader.connections}
+        thetas = []
+        for conn, _, raw in reader.messages():
+            counts[conn.topic] += 1
+            if conn.topic == "/joint_states":
+                thetas.append(reader.deserialize(raw, conn.msgtype).position[0])
+    assert counts["/joint_states"] >= 90, counts
+    assert counts["/active_controller"] >= 1
+    assert max(abs(t) for t in thetas) > 1e-4, "the scheduled impulse is in the bag"
+    png = tmp_path / "run.png"
+    r = subprocess.run([str(binary("plot")), str(bag), "--out", str(png)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
+    assert "gains" in r.stdout and "peak" in r.stdout, r.stdout
