@@ -63,6 +63,8 @@ def test_services_and_parameters_answer_while_lockstep_runs_flat_out(stack, ros)
     sim = stack.sim("--mode", "lockstep", "--active", "gains")  # no duration: runs until stopped
     clock = ros.record("/clock")
     assert wait_until(lambda: len(clock.msgs()) > 100, 15.0), "lockstep did not start"
+    # The first call also discovers the parameter services: not timed.
+    assert ros.get_param("/sim", "active_controller") == "gains"
     for _ in range(5):
         t0 = time.monotonic()
         assert ros.get_param("/sim", "active_controller") == "gains"

@@ -233,7 +233,9 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
                                   for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
     pub = ros.publisher("/joint_states")
-    assert ros.wait_subscribers("/joint_states", 4, timeout=30)
+    assert ros.wait_subscribers("/joint_states", 4, timeout=30), (
+        f"{pub.get_subscription_count()} subscribers matched; alive: {[c.alive() for c in ctls]}; "
+        f"graph: {sorted(i.node_name for i in ros.node.get_subscriptions_info_by_topic('/joint_states'))}")
     from std_msgs.msg import String
 
     publish_paced(pub, list(fw.malformed_states(rng, N_STATES, "ankle")), 4.0)

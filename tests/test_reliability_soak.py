@@ -72,7 +72,7 @@ def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) ->
     rss0 = {"sim": vm_rss_kb(sim.proc.pid), **{n: vm_rss_kb(c.proc.pid) for n, c in ctls.items()}}
     d0 = {**values("loop"), **values("commands"), **values("watchdog")}
     t0 = time.monotonic()
-    switches, refused, theta_max, rss_peak = 0, [], 0.0, dict(rss0)
+    switches, refused, theta_max, rss_peak, rss_mid = 0, [], 0.0, dict(rss0), None
     target = "gains"
     next_switch = t0 + switch_every
     while time.monotonic() - t0 < seconds:
@@ -88,6 +88,8 @@ def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) ->
             next_switch += switch_every
         for k, p in (("sim", sim), *ctls.items()):
             rss_peak[k] = max(rss_peak[k], vm_rss_kb(p.proc.pid))
+        if rss_mid is None and time.monotonic() - t0 >= seconds / 2:
+            rss_mid = {"sim": vm_rss_kb(sim.proc.pid), **{n: vm_rss_kb(c.proc.pid) for n, c in ctls.items()}}
         snap = js.snapshot()[-int(rate_hz):]
         if snap:
             theta_max = max(theta_max, max(abs(s.msg.position[0]) for s in snap))
@@ -123,6 +125,7 @@ def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) ->
         "tick_jitter_max_us": int(d1.get("tick_jitter_max_us", 0)),
         "theta_max_rad": theta_max,
         "rss_start_kb": rss0,
+        "rss_mid_kb": rss_mid,
         "rss_peak_kb": rss_peak,
         "rss_end_kb": rss1,
         "sim_exit_code": rc,
@@ -146,9 +149,12 @@ def check(r: dict, strict_watchdog: bool, min_tick_ratio: float = 0.9, pendulum:
         assert r["theta_max_rad"] < 0.2, f"the pendulum fell: {r}"
     if strict_watchdog:
         assert r["lost_events"] == 0, f"a hot-standby controller was lost: {r}"
-    # No growth: RSS at the end within 8 MB of the start, for every process.
+    # No growth. RustDDS's caches fill up over the first ~20k samples (RSS
+    # rises ~6-9 MB, then stays flat: measured 45 s at 1 kHz), so the test is
+    # on the second half of the run (flat within 2 MB) plus a bound overall.
     for k in r["rss_start_kb"]:
-        assert r["rss_end_kb"][k] - r["rss_start_kb"][k] < 8_000, f"{k} RSS grew: {r}"
+        assert r["rss_end_kb"][k] - r["rss_start_kb"][k] < 16_000, f"{k} RSS grew: {r}"
+        assert r["rss_end_kb"][k] - r["rss_mid_kb"][k] < 2_000, f"{k} RSS still growing in the second half: {r}"
 
 
 def test_soak_short_30hz(stack, ros):
