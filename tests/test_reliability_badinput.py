@@ -343,3 +343,71 @@ def test_negative_numbers_are_values_not_flags(require_bins, exe, args):
     -p x:=-0.1 aside); clap must take `-0.1` as the value, not as an unknown flag."""
     r = run_bin(exe, *args)
     assert r.returncode == 0, f"{exe} {' '.join(args)} -> {r.returncode}: {(r.stderr + r.stdout).strip()[:300]}"
+
+
+# -- security, first step: only the active controller's frame_id is applied --------
+
+
+def test_impostor_with_a_standby_name_is_never_applied(stack, ros_factory):
+    """An rclpy node answers every state at once, correctly stamped, with a
+    well-formed command under a standby controller's name ('gains'), racing
+    lqr. The sim applies only the active controller's frame_id, so none of the
+    impostor's torques lands. (This is arbitration, not authentication: a
+    writer that claims frame_id 'lqr' would be believed -- see the README.)"""
+    sim = stack.sim("--active", "lqr", "--initial-angle-rad", "0.1")
+    lqr = stack.controller("lqr")
+    ros = ros_factory(name="impostor")
+    js = ros.record("/joint_states")
+    diag = ros.record("/diagnostics")
+    pub = ros.publisher("/joint_command")
+    from sensor_msgs.msg import JointState
+
+    TORQUE = 7.25
+
+    def answer(state):
+        m = JointState()
+        m.header.stamp = state.header.stamp
+        m.header.frame_id = "gains"
+        m.name, m.effort = list(state.name), [TORQUE]
+        pub.publish(m)
+
+    ros.node.create_subscription(JointState, "/joint_states", answer, 10)
+    assert wait_until(lambda: int(counters(diag)[0].get("heard_gains", 0)) > 60, 30), counters(diag)[0]
+    time.sleep(2.0)
+    efforts = [m.effort[0] for m in js.msgs()]
+    assert TORQUE not in efforts, "the impostor's torque was applied"
+    k = fw.gain_from_log(lqr.output())
+    seq = js.msgs()[-45:]
+    srcs = [fw.law_matches(k, a.position[0], a.velocity[0], b.effort[0]) or b.effort[0] == a.effort[0]
+            for a, b in zip(seq, seq[1:])]
+    assert sum(srcs) >= 0.9 * len(srcs), "lqr did not keep control against the impostor"
+    assert int(counters(diag)[0]["standby_commands"]) > 60
+    assert sim.alive() and lqr.alive()
+
+
+def test_second_command_for_the_same_tick_is_counted_as_duplicate(stack, ros_factory):
+    """Two writers answer every state under the active name 'lqr' (the real
+    lqr and an rclpy twin, as a misconfigured second instance would). At most
+    one command per tick is applied; the other must be counted as
+    rejected_command_duplicate, and applied_commands can never exceed ticks."""
+    sim = stack.sim("--active", "lqr")
+    stack.controller("lqr")
+    ros = ros_factory(name="twin")
+    diag = ros.record("/diagnostics")
+    pub = ros.publisher("/joint_command")
+    from sensor_msgs.msg import JointState
+
+    def answer(state):
+        m = JointState()
+        m.header.stamp = state.header.stamp
+        m.header.frame_id = "lqr"
+        m.name, m.effort = list(state.name), [0.0]
+        pub.publish(m)
+
+    ros.node.create_subscription(JointState, "/joint_states", answer, 10)
+    assert wait_until(lambda: int(counters(diag)[0].get("heard_lqr", 0)) > 200, 30), counters(diag)[0]
+    c, _, lp = counters(diag)
+    print({k: c[k] for k in ("applied_commands", "rejected_command_duplicate", "heard_lqr")}, "ticks", lp["ticks"])
+    assert sim.alive()
+    assert int(c["applied_commands"]) <= int(lp["ticks"]), f"more commands applied than ticks: {c} {lp}"
+    assert int(c["rejected_command_duplicate"]) > 0, c

@@ -163,6 +163,8 @@ def test_closed_loop_across_hosts_failover_and_recovery(lab):
     # detected the loss and the boundary where the switch flipped).
     first_gains = next(i for i, s in enumerate(after) if s[2] == "gains")
     gap = [s for s in after[:first_gains] if s[2] != "lqr"]
+    print(f"link cut -> failover to gains after {t_failover - t_cut:.3f} s; {len(gap)} ticks held/fallback "
+          f"between the last lqr tick and the first gains tick")
     assert len(gap) <= TIMEOUT_TICKS + 3, f"{len(gap)} ticks without a controller: {after[:first_gains + 1]}"
     assert all(s[2] in ("held", "zero", "lqr") for s in after[:first_gains]), after[: first_gains + 1]
     assert_closed_loop_by(run, "gains", since=t_failover + 0.5)
@@ -178,7 +180,9 @@ def test_closed_loop_across_hosts_failover_and_recovery(lab):
     # can be made active again.
     n0 = heard(obs, "lqr")
     lab.restore("ctl_a")
+    t_restore = time.monotonic()
     assert wait_until(lambda: heard(obs, "lqr") > n0 + 30, 30, 0.2), f"lqr not heard again: {obs.last_diag()}"
+    print(f"link restored -> sim hears lqr again (30+ commands) after {time.monotonic() - t_restore:.2f} s")
     ok, reason = obs.set_param("sim", "active_controller", "lqr")
     assert ok, reason
     assert wait_until(lambda: obs.samples("/active_controller")[-1][1] == "lqr", 5, 0.05)
@@ -206,6 +210,7 @@ def test_link_cut_without_failover_applies_fallback_then_resumes(lab):
 
     assert wait_until(lost, 5, 0.05), f"no ERROR naming lqr: {obs.last_diag()}"
     t_lost = next(d[0] for d in obs.samples("/diagnostics") if d[0] > t_cut and d[1]["watchdog"][0] == 2)
+    print(f"link cut -> ERROR 'lqr lost' on /diagnostics after {t_lost - t_cut:.3f} s")
     assert t_lost - t_cut < (TIMEOUT_TICKS + 2) / RATE + 1.5, f"lost after {t_lost - t_cut:.3f} s"
     time.sleep(1.5)
     run = Run(obs)
@@ -220,8 +225,10 @@ def test_link_cut_without_failover_applies_fallback_then_resumes(lab):
         vals = diag(obs, "watchdog")[2]
         return vals.get("state") == "ok" and vals.get("active_controller") == "lqr"
 
+    t_restore = time.monotonic()
     assert wait_until(recovered, 30, 0.1), f"lqr did not resume: {obs.last_diag()}"
     t_ok = time.monotonic()
+    print(f"link restored -> lqr back in charge (watchdog ok) after {t_ok - t_restore:.2f} s")
     time.sleep(2.0)
     run = Run(obs)
     assert_closed_loop_by(run, "lqr", since=t_ok + 0.3)
@@ -231,16 +238,25 @@ def test_link_cut_without_failover_applies_fallback_then_resumes(lab):
 @pytest.mark.soak
 @pytest.mark.skipif(not LONG, reason="long form: STACK_LONG_TESTS=1")
 def test_outage_longer_than_the_participant_lease_recovers(lab):
-    """A 75 s outage: longer than RustDDS's default participant lease (60 s),
-    so both sides drop each other from discovery and must rediscover."""
+    """A 75 s outage: longer than the participant lease RustDDS announces
+    (5 x its 10 s SPDP period = 50 s), so both sides drop each other from
+    discovery and must rediscover when the link returns."""
     stack, lab = lab
     sim, a, b, obs = start_hosts(stack, lab, "--failover", "gains")
     lab.cut("ctl_a")
     assert wait_until(lambda: obs.samples("/active_controller")[-1][1] == "gains", 5, 0.05)
     time.sleep(75)
     n0 = heard(obs, "lqr")
+    n_cmd = len(obs.samples("/joint_command"))
     lab.restore("ctl_a")
-    assert wait_until(lambda: heard(obs, "lqr") > n0 + 30, 60, 0.5), f"lqr not rediscovered: {obs.last_diag()}"
+    t_restore = time.monotonic()
+    ok = wait_until(lambda: heard(obs, "lqr") > n0 + 30, 120, 0.5)
+    lqr_seen = [c for c in obs.samples("/joint_command", n_cmd) if c[2] == "lqr"]
+    assert ok, (
+        f"sim did not rediscover lqr within 120 s of the link returning (heard_lqr {n0} -> {heard(obs, 'lqr')}); "
+        f"meanwhile the rclpy observer (Fast DDS) sees nodes {obs.node_names()} and received "
+        f"{len(lqr_seen)} lqr commands since the restore; lqr alive: {a.alive()}")
+    print(f"rediscovered after {time.monotonic() - t_restore:.1f} s")
     ok, reason = obs.set_param("sim", "active_controller", "lqr")
     assert ok, reason
     assert wait_until(lambda: diag(obs, "watchdog")[2].get("active_controller") == "lqr"

@@ -75,11 +75,24 @@ def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) ->
     switches, refused, theta_max, rss_peak, rss_mid = 0, [], 0.0, dict(rss0), None
     target = "gains"
     next_switch = t0 + switch_every
+    # One parameter client for the whole run: `Ros.set_param` makes a new
+    # AsyncParameterClient (6 service clients, 12 DDS endpoints that every
+    # participant in the domain discovers and keeps) per call, which over
+    # hundreds of switches would show up as RSS growth of every node.
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    pclient = AsyncParameterClient(ros.node, "sim")
+    assert pclient.wait_for_services(timeout_sec=20), "sim's parameter services not found"
+
+    def set_active(name: str):
+        return ros._await(pclient.set_parameters([Parameter("active_controller", value=name)]), 10).results[0]
+
     while time.monotonic() - t0 < seconds:
         time.sleep(min(0.5, max(0.0, next_switch - time.monotonic())))
         assert sim.alive() and all(c.alive() for c in ctls.values()), stack.logs()[-5000:]
         if time.monotonic() >= next_switch:
-            res = ros.set_param("sim", "active_controller", target)
+            res = set_active(target)
             if res.successful:
                 switches += 1
                 target = "lqr" if target == "gains" else "gains"

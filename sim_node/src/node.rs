@@ -816,6 +816,7 @@ impl Sim {
                 crate::supervisor::Offer::Standby => inc(&s.standby_commands),
                 crate::supervisor::Offer::Duplicate => s.reject_command(Reject::Duplicate),
                 crate::supervisor::Offer::WrongStamp => s.reject_command(Reject::WrongStamp),
+                crate::supervisor::Offer::Late => s.reject_command(Reject::Late),
                 crate::supervisor::Offer::TooManySources => {
                     s.reject_command(Reject::TooManySources)
                 }

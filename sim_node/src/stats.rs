@@ -130,10 +130,12 @@ pub enum Reject {
     WrongStamp,
     /// A second command from the active controller for the same tick.
     Duplicate,
+    /// The active controller's command for a tick, after its deadline.
+    Late,
 }
 
 impl Reject {
-    pub const ALL: [Reject; 9] = [
+    pub const ALL: [Reject; 10] = [
         Reject::Undecodable,
         Reject::BadLength,
         Reject::NonFinite,
@@ -143,6 +145,7 @@ impl Reject {
         Reject::TooManySources,
         Reject::WrongStamp,
         Reject::Duplicate,
+        Reject::Late,
     ];
 
     pub fn label(&self) -> &'static str {
@@ -156,6 +159,7 @@ impl Reject {
             Reject::TooManySources => "too_many_sources",
             Reject::WrongStamp => "wrong_stamp",
             Reject::Duplicate => "duplicate",
+            Reject::Late => "late",
         }
     }
 }
@@ -177,8 +181,8 @@ pub struct Stats {
     pub publish_failures: AtomicU64,
     /// Worst lateness of a tick start against its grid time, µs.
     pub max_tick_lateness_us: AtomicU64,
-    rejected_commands: [AtomicU64; 9],
-    rejected_impulses: [AtomicU64; 9],
+    rejected_commands: [AtomicU64; 10],
+    rejected_impulses: [AtomicU64; 10],
     pub command_latency: LatencyHistogram,
     pub tick_jitter: LatencyHistogram,
 }

@@ -153,6 +153,8 @@ pub enum Offer {
     Duplicate,
     /// The active controller's command answers another tick's state.
     WrongStamp,
+    /// The active controller's command for this tick, after the tick was decided.
+    Late,
     /// More distinct sources than the registry holds: ignored.
     TooManySources,
 }
@@ -276,6 +278,8 @@ pub struct Supervisor {
     active: String,
     expected_stamp_ns: i64,
     this_tick: Option<Actuation>,
+    /// Set by `decide`: the tick's command is fixed, later ones are late.
+    decided: bool,
     last_active: Option<Actuation>,
     consecutive_stale: u32,
     state: WatchdogState,
@@ -304,6 +308,7 @@ impl Supervisor {
             active: active.to_owned(),
             expected_stamp_ns: 0,
             this_tick: None,
+            decided: false,
             last_active: None,
             consecutive_stale: 0,
             state,
@@ -332,6 +337,7 @@ impl Supervisor {
         self.gate.tick_counter.fetch_add(1, Ordering::Relaxed);
         self.expected_stamp_ns = stamp_ns;
         self.this_tick = None;
+        self.decided = false;
 
         let mut event = None;
         if self.state == WatchdogState::Lost {
@@ -417,6 +423,9 @@ impl Supervisor {
         if stamp_ns != self.expected_stamp_ns {
             return Offer::WrongStamp;
         }
+        if self.decided {
+            return Offer::Late;
+        }
         if self.this_tick.is_some() {
             return Offer::Duplicate;
         }
@@ -431,6 +440,7 @@ impl Supervisor {
 
     /// End of the waiting window: decide what to apply in this tick.
     pub fn decide(&mut self, omega_rad_s: f64) -> Decision {
+        self.decided = true;
         let before = self.state;
         let fallback = self.cfg.fallback.actuation(omega_rad_s);
         if self.active.is_empty() {
@@ -551,6 +561,17 @@ mod tests {
         let d = s.decide(0.0);
         assert!(d.recovered);
         assert_eq!(d.actuation, torque(-1.0));
+    }
+
+    #[test]
+    fn a_command_after_the_decision_is_late_not_applied() {
+        let (mut s, _g) = sup("lqr");
+        s.begin_tick(7);
+        assert_eq!(s.decide(0.0).source, Source::Fallback);
+        assert_eq!(s.offer("lqr", 7, torque(1.0)), Offer::Late);
+        assert!(!s.has_command());
+        s.begin_tick(8);
+        assert_eq!(s.offer("lqr", 8, torque(1.0)), Offer::Accepted);
     }
 
     #[test]
