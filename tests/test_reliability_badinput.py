@@ -45,7 +45,12 @@ def stack(request, require_bins):
 
 
 @pytest.fixture(autouse=True)
-def _deadline():
+def _deadline(request):
+    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
+    # then its per-test `timeout` marks apply and this fallback steps aside.
+    if request.config.pluginmanager.hasplugin("timeout"):
+        yield
+        return
     def boom(*_):
         raise TimeoutError("test exceeded its 240 s deadline")
 
@@ -88,6 +93,7 @@ def publish_paced(pub, items, seconds: float) -> None:
             time.sleep(sleep)
 
 
+@pytest.mark.timeout(300)
 def test_malformed_flood_is_rejected_counted_and_applies_nothing(stack, ros_factory):
     print(f"fuzz seed {SEED} (STACK_FUZZ_SEED={SEED} to replay)")
     rng = random.Random(SEED)
@@ -388,8 +394,10 @@ def test_impostor_with_a_standby_name_is_never_applied(stack, ros_factory):
 def test_second_command_for_the_same_tick_is_counted_as_duplicate(stack, ros_factory):
     """Two writers answer every state under the active name 'lqr' (the real
     lqr and an rclpy twin, as a misconfigured second instance would). At most
-    one command per tick is applied; the other must be counted as
-    rejected_command_duplicate, and applied_commands can never exceed ticks."""
+    one command per tick is applied; the other must be counted -- as
+    rejected_command_duplicate while the tick still waits, rejected_command_late
+    once its decision is made, wrong_stamp once the next tick began -- and
+    applied_commands can never exceed ticks."""
     sim = stack.sim("--active", "lqr")
     stack.controller("lqr")
     ros = ros_factory(name="twin")
@@ -407,7 +415,12 @@ def test_second_command_for_the_same_tick_is_counted_as_duplicate(stack, ros_fac
     ros.node.create_subscription(JointState, "/joint_states", answer, 10)
     assert wait_until(lambda: int(counters(diag)[0].get("heard_lqr", 0)) > 200, 30), counters(diag)[0]
     c, _, lp = counters(diag)
-    print({k: c[k] for k in ("applied_commands", "rejected_command_duplicate", "heard_lqr")}, "ticks", lp["ticks"])
+    second = sum(int(c.get(f"rejected_command_{r}", 0)) for r in ("duplicate", "late", "wrong_stamp"))
+    print({k: c.get(k) for k in ("applied_commands", "rejected_command_duplicate", "rejected_command_late",
+                                 "rejected_command_wrong_stamp", "heard_lqr")}, "ticks", lp["ticks"])
     assert sim.alive()
     assert int(c["applied_commands"]) <= int(lp["ticks"]), f"more commands applied than ticks: {c} {lp}"
-    assert int(c["rejected_command_duplicate"]) > 0, c
+    # Every 'lqr' command is accounted for: applied, or rejected as a second
+    # answer (duplicate / late / wrong_stamp once the next tick began).
+    assert int(c["applied_commands"]) + second >= int(c["heard_lqr"]) - 4, f"commands unaccounted for: {c}"
+    assert second >= 0.5 * int(lp["ticks"]) - 30, f"second commands not counted: {c}"

@@ -43,7 +43,12 @@ def stack(request, require_bins):
 
 
 @pytest.fixture(autouse=True)
-def _deadline():
+def _deadline(request):
+    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
+    # then its per-test `timeout` marks apply and this fallback steps aside.
+    if request.config.pluginmanager.hasplugin("timeout"):
+        yield
+        return
     def boom(*_):
         raise TimeoutError("test exceeded its 180 s deadline")
 

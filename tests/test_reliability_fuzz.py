@@ -59,6 +59,7 @@ def _seeds(corpus: Path) -> int:
     return len(msgs)
 
 
+@pytest.mark.timeout(SECONDS + 1900)  # a cold sanitizer build is the long part
 def test_cargo_fuzz_cdr_decode_bounded(tmp_path):
     if shutil.which("cargo") is None:
         pytest.skip("cargo not on PATH: cannot build the fuzz target")

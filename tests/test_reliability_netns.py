@@ -19,7 +19,8 @@ import pytest
 from harness import Stack, wait_until
 from harness.netns import Lab, finite, unavailable_reason
 
-pytestmark = [pytest.mark.netns]
+# pytest-timeout (tests/pytest.ini: 180 s default) and our own SIGALRM deadline.
+pytestmark = [pytest.mark.netns, pytest.mark.timeout(300)]
 
 _reason = unavailable_reason()
 if _reason:
@@ -31,15 +32,21 @@ LONG = os.environ.get("STACK_LONG_TESTS") == "1"
 
 
 @pytest.fixture(autouse=True)
-def _deadline():
-    """A hard per-test timeout (no pytest-timeout here): SIGALRM raises in the
-    test, whose fixtures then kill the processes and delete the namespaces."""
+def _deadline(request):
+    """A hard per-test timeout when pytest-timeout is not installed: SIGALRM
+    raises in the test, whose fixtures then kill the processes and delete the
+    namespaces. pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM
+    when loaded: then its per-test `timeout` marks apply and this steps aside."""
+    if request.config.pluginmanager.hasplugin("timeout"):
+        yield
+        return
+    limit = 500 if LONG else 240
 
     def boom(*_):
-        raise TimeoutError("test exceeded its 240 s deadline")
+        raise TimeoutError(f"test exceeded its {limit} s deadline")
 
     old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(240)
+    signal.alarm(limit)
     yield
     signal.alarm(0)
     signal.signal(signal.SIGALRM, old)
@@ -236,6 +243,7 @@ def test_link_cut_without_failover_applies_fallback_then_resumes(lab):
 
 
 @pytest.mark.soak
+@pytest.mark.timeout(600)
 @pytest.mark.skipif(not LONG, reason="long form: STACK_LONG_TESTS=1")
 def test_outage_longer_than_the_participant_lease_recovers(lab):
     """A 75 s outage: longer than the participant lease RustDDS announces

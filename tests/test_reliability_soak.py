@@ -45,6 +45,11 @@ def stack(request, require_bins):
 
 @pytest.fixture(autouse=True)
 def _deadline(request):
+    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
+    # then its per-test `timeout` marks apply and this fallback steps aside.
+    if request.config.pluginmanager.hasplugin("timeout"):
+        yield
+        return
     limit = 1200 if long_enabled(request.config) else 240
 
     def boom(*_):
@@ -170,10 +175,12 @@ def check(r: dict, strict_watchdog: bool, min_tick_ratio: float = 0.9, pendulum:
         assert r["rss_end_kb"][k] - r["rss_mid_kb"][k] < 2_000, f"{k} RSS still growing in the second half: {r}"
 
 
+@pytest.mark.timeout(300)
 def test_soak_short_30hz(stack, ros):
     check(run_soak(stack, ros, 30.0, 30.0, 3.0), strict_watchdog=False)
 
 
+@pytest.mark.timeout(300)
 def test_soak_short_1khz(stack, ros):
     # 1 kHz: the command deadline is 0.5 ms. On a shared 2-core box (load ~4)
     # deadline misses, lost events and fallback ticks are frequent -- enough
@@ -183,6 +190,7 @@ def test_soak_short_1khz(stack, ros):
 
 
 @pytest.mark.soak
+@pytest.mark.timeout(1300)
 def test_soak_long_30hz_10min(request, stack, ros):
     if not long_enabled(request.config):
         pytest.skip("long soak: STACK_LONG_TESTS=1 or -m soak (launch_scripts/soak.sh)")
@@ -190,6 +198,7 @@ def test_soak_long_30hz_10min(request, stack, ros):
 
 
 @pytest.mark.soak
+@pytest.mark.timeout(1300)
 def test_soak_long_1khz_2min(request, stack, ros):
     if not long_enabled(request.config):
         pytest.skip("long soak: STACK_LONG_TESTS=1 or -m soak (launch_scripts/soak.sh)")

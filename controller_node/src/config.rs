@@ -122,44 +122,10 @@ fn q_from(v: &[f64]) -> [[f64; 2]; 2] {
     }
 }
 
-type Map = std::collections::BTreeMap<String, serde_yaml_ng::Value>;
+type Map = msgs::params::ParamMap;
 
 fn read_params(path: &std::path::Path, node: &str) -> Result<Map, ConfigError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| err(format!("params file {}: {e}", path.display())))?;
-    let doc: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).map_err(|e| {
-        err(format!(
-            "params file {}: malformed YAML: {e}",
-            path.display()
-        ))
-    })?;
-    let mut out = Map::new();
-    let Some(top) = doc.as_mapping() else {
-        return Err(err(format!(
-            "params file {}: top level must map node names",
-            path.display()
-        )));
-    };
-    for key in ["/**".to_owned(), node.to_owned(), format!("/{node}")] {
-        if let Some(sec) = top.get(key.as_str()) {
-            let p = sec
-                .get("ros__parameters")
-                .and_then(|p| p.as_mapping())
-                .ok_or_else(|| {
-                    err(format!(
-                        "params file {}: '{key}' needs a 'ros__parameters' mapping",
-                        path.display()
-                    ))
-                })?;
-            for (k, v) in p {
-                let k = k
-                    .as_str()
-                    .ok_or_else(|| err("parameter names must be strings"))?;
-                out.insert(k.to_owned(), v.clone());
-            }
-        }
-    }
-    Ok(out)
+    msgs::params::read_params_file(path, node).map_err(err)
 }
 
 /// Convert a YAML value to the ROS parameter value it denotes.

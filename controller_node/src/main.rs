@@ -4,13 +4,7 @@ use clap::Parser;
 use controller_node::config::{Cli, ControllerConfig};
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,rustdds=error,ros2_client=warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    msgs::logging::init();
     let cli = Cli::parse();
     let cfg = match ControllerConfig::resolve(&cli) {
         Ok(c) => c,

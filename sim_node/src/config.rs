@@ -5,7 +5,6 @@
 //!
 //! Every bad value ends up as one [`ConfigError`] line that names the field.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use clap::{Parser, ValueEnum};
@@ -159,8 +158,8 @@ pub struct Cli {
 /// One bad configuration item.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("params file {path}: {msg}")]
-    ParamsFile { path: String, msg: String },
+    #[error("{0}")]
+    ParamsFile(String),
     #[error("parameter '{name}': {msg}")]
     Bad { name: String, msg: String },
     #[error("scenario: {0}")]
@@ -208,45 +207,10 @@ impl SimConfig {
     }
 }
 
-/// Values from a params file, keyed by parameter name.
-pub type ParamMap = BTreeMap<String, serde_yaml_ng::Value>;
+pub use msgs::params::{parse_params_yaml, ParamMap};
 
-/// Read `<node>: ros__parameters:` (or the `/**` wildcard) from a ROS 2 YAML.
-pub fn read_params_file(path: &std::path::Path, node: &str) -> Result<ParamMap, ConfigError> {
-    let p = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::ParamsFile {
-        path: p.clone(),
-        msg: e.to_string(),
-    })?;
-    parse_params_yaml(&text, node).map_err(|msg| ConfigError::ParamsFile { path: p, msg })
-}
-
-/// Parse the text of a ROS 2 parameters YAML for `node`.
-pub fn parse_params_yaml(text: &str, node: &str) -> Result<ParamMap, String> {
-    let doc: serde_yaml_ng::Value =
-        serde_yaml_ng::from_str(text).map_err(|e| format!("malformed YAML: {e}"))?;
-    let top = doc
-        .as_mapping()
-        .ok_or("top level must be a mapping of node names")?;
-    let mut out = ParamMap::new();
-    let bare = node.trim_start_matches('/');
-    for key in ["/**", bare, &format!("/{bare}")] {
-        if let Some(section) = top.get(key) {
-            let params = section
-                .get("ros__parameters")
-                .ok_or_else(|| format!("'{key}' has no 'ros__parameters' mapping"))?
-                .as_mapping()
-                .ok_or_else(|| format!("'{key}.ros__parameters' must be a mapping"))?;
-            for (k, v) in params {
-                let k = k
-                    .as_str()
-                    .ok_or("parameter names must be strings")?
-                    .to_owned();
-                out.insert(k, v.clone());
-            }
-        }
-    }
-    Ok(out)
+fn read_params_file(path: &std::path::Path, node: &str) -> Result<ParamMap, ConfigError> {
+    msgs::params::read_params_file(path, node).map_err(ConfigError::ParamsFile)
 }
 
 /// Typed access to a params-file map; every getter names the key on error.
