@@ -186,3 +186,29 @@ class RclpyEnv:
             self.rclpy.shutdown(context=self.context)
         except Exception:  # noqa: BLE001
             pass
+
+
+# Fixtures shared by test_msgs_interop.py and test_record.py (imported there).
+@pytest.fixture
+def domain():
+    d = unique_domain_id()
+    yield d
+    try:
+        from harness import release_domain
+    except ImportError:
+        return
+    release_domain(d)
+
+
+@pytest.fixture
+def children(domain):
+    c = Children(domain)
+    yield c
+    c.close_all()
+
+
+@pytest.fixture
+def ros(domain):
+    env = RclpyEnv(domain)
+    yield env
+    env.close()

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, os.path.dirname(__file__))
-from msgs_probe_util import Children, RclpyEnv, bin_path, unique_domain_id  # noqa: E402
+from msgs_probe_util import Children, RclpyEnv, bin_path, children, domain, ros  # noqa: E402,F401  (fixtures)
 
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -44,23 +44,6 @@ def recorder() -> Path:
     return bin_path("record")
 
 
-@pytest.fixture
-def domain() -> int:
-    return unique_domain_id()
-
-
-@pytest.fixture
-def children(domain):
-    c = Children(domain)
-    yield c
-    c.close_all()
-
-
-@pytest.fixture
-def ros(domain):
-    env = RclpyEnv(domain)
-    yield env
-    env.close()
 
 
 def state(i: int) -> JointState:

@@ -23,40 +23,10 @@ import pytest
 
 from harness import Stack, bin_dir, diag_status, diag_values, stamp_s, wait_until
 from harness.fuzzwire import gain_from_log, law_matches
-from harness.netns import free_domain, release_domain
 
 RATE = 30.0
 
 
-@pytest.fixture
-def stack(request, require_bins):
-    """The conftest's `stack`, on a domain no other session on this host is
-    using right now (shared CI boxes run other stacks concurrently)."""
-    d = free_domain()
-    s = Stack(domain=d)
-    yield s
-    s.close()
-    release_domain(d)
-    rep = getattr(request.node, "rep_call", None)
-    if rep is not None and rep.failed:
-        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()}")
-
-
-@pytest.fixture(autouse=True)
-def _deadline(request):
-    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
-    # then its per-test `timeout` marks apply and this fallback steps aside.
-    if request.config.pluginmanager.hasplugin("timeout"):
-        yield
-        return
-    def boom(*_):
-        raise TimeoutError("test exceeded its 180 s deadline")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(180)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
 
 
 def ns(msg) -> int:

@@ -31,26 +31,6 @@ TIMEOUT_TICKS = 3
 LONG = os.environ.get("STACK_LONG_TESTS") == "1"
 
 
-@pytest.fixture(autouse=True)
-def _deadline(request):
-    """A hard per-test timeout when pytest-timeout is not installed: SIGALRM
-    raises in the test, whose fixtures then kill the processes and delete the
-    namespaces. pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM
-    when loaded: then its per-test `timeout` marks apply and this steps aside."""
-    if request.config.pluginmanager.hasplugin("timeout"):
-        yield
-        return
-    limit = 500 if LONG else 240
-
-    def boom(*_):
-        raise TimeoutError(f"test exceeded its {limit} s deadline")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(limit)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
-
 
 @pytest.fixture
 def lab(request, require_bins):

@@ -24,42 +24,12 @@ import pytest
 
 from harness import Stack, diag_values, wait_until
 from harness.fuzzwire import vm_rss_kb
-from harness.netns import free_domain, release_domain
 
 
 def long_enabled(config) -> bool:
     return os.environ.get("STACK_LONG_TESTS") == "1" or "soak" in (config.option.markexpr or "")
 
 
-@pytest.fixture
-def stack(request, require_bins):
-    d = free_domain()
-    s = Stack(domain=d)
-    yield s
-    s.close()
-    release_domain(d)
-    rep = getattr(request.node, "rep_call", None)
-    if rep is not None and rep.failed:
-        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()[-20000:]}")
-
-
-@pytest.fixture(autouse=True)
-def _deadline(request):
-    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
-    # then its per-test `timeout` marks apply and this fallback steps aside.
-    if request.config.pluginmanager.hasplugin("timeout"):
-        yield
-        return
-    limit = 1200 if long_enabled(request.config) else 240
-
-    def boom(*_):
-        raise TimeoutError(f"test exceeded its {limit} s deadline")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(limit)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
 
 
 def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) -> dict:

@@ -15,6 +15,7 @@ use ros2_client::ParameterValue;
 #[command(
     name = "controller_node",
     version,
+    allow_negative_numbers = true,
     about = "One control law for the ODE sim, as a ROS 2 node"
 )]
 pub struct Cli {

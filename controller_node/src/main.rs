@@ -1,11 +1,10 @@
 //! `controller_node` binary: parse flags, resolve the law, run.
 
-use clap::Parser;
 use controller_node::config::{Cli, ControllerConfig};
 
 fn main() {
     msgs::logging::init();
-    let cli = Cli::parse();
+    let cli: Cli = msgs::cli::parse_or_exit("controller_node");
     let cfg = match ControllerConfig::resolve(&cli) {
         Ok(c) => c,
         Err(e) => {

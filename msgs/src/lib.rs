@@ -11,12 +11,13 @@
 //!   schema exactly as `ros2 bag record` writes it.
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
-//!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]) and
-//!   the nodes' log setup ([`logging`]); input validation lives with its user, `sim_node::wire`.
+//!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
+//!   the nodes' log setup ([`logging`]) and flag parsing ([`cli`]); input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod cdr;
+pub mod cli;
 pub mod context;
 pub mod definitions;
 pub mod logging;

@@ -167,7 +167,7 @@ fn main() {
             }),
         )
         .init();
-    if let Err(e) = run(Cli::parse()) {
+    if let Err(e) = run(msgs::cli::parse_or_exit::<Cli>("record")) {
         eprintln!("record: error: {e:#}");
         std::process::exit(1);
     }

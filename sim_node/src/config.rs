@@ -44,6 +44,7 @@ pub enum ScenarioKind {
 #[command(
     name = "sim_node",
     version,
+    allow_negative_numbers = true,
     about = "ODE simulation of the paper's ankle / falling-body experiments as a ROS 2 node"
 )]
 pub struct Cli {

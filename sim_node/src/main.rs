@@ -1,11 +1,10 @@
 //! `sim_node` binary: parse flags, resolve the configuration, run.
 
-use clap::Parser;
 use sim_node::config::{Cli, SimConfig};
 
 fn main() {
     msgs::logging::init();
-    let cli = Cli::parse();
+    let cli: Cli = msgs::cli::parse_or_exit("sim_node");
     let cfg = match SimConfig::resolve(&cli) {
         Ok(c) => c,
         Err(e) => {

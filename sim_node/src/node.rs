@@ -353,7 +353,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         )
         .map_err(|e| anyhow::anyhow!("creating node: {e}"))?;
 
-    let (ep, commands) = make_endpoints(&mut node)?;
+    let (ep, commands) = make_endpoints(&mut node, Duration::from_secs_f64(cfg.period_s()))?;
     let (ctl_tx, ctl_rx) = smol::channel::bounded::<ControlRequest>(16);
     start_services(&mut node, &cfg.node_name, ctl_tx)?;
     let (diag_tx, diag_rx) = smol::channel::bounded::<()>(16);
@@ -430,7 +430,17 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     result
 }
 
-fn make_endpoints(node: &mut Node) -> anyhow::Result<(Endpoints, Subscription<JointState>)> {
+fn make_endpoints(
+    node: &mut Node,
+    period: Duration,
+) -> anyhow::Result<(Endpoints, Subscription<JointState>)> {
+    // The tick loop's reliable writers may block at most a tenth of a period
+    // when a slow reader fills their window (then the sample is dropped and
+    // counted), never msgs' default 5 ms (5 ticks at 1 kHz). Same QoS policy
+    // otherwise: how long to block is local and does not affect matching.
+    let on_tick = |q: ros2_client::QosProfile| {
+        q.reliability_reliable(ros2_client::qos::WhenFull::Wait(period / 10))
+    };
     fn topic<M: RosMessage>(
         node: &mut Node,
         name: &str,
@@ -442,11 +452,11 @@ fn make_endpoints(node: &mut Node) -> anyhow::Result<(Endpoints, Subscription<Jo
     }
     let t = topic::<JointState>(node, topics::JOINT_STATES, &qos::state())?;
     let states = node
-        .create_publisher(&t, Some(qos::state()))
+        .create_publisher(&t, Some(on_tick(qos::state())))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let t = topic::<Clock>(node, topics::CLOCK, &qos::clock())?;
     let clock = node
-        .create_publisher(&t, Some(qos::clock()))
+        .create_publisher(&t, Some(on_tick(qos::clock())))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let t = topic::<StringMsg>(node, topics::ACTIVE_CONTROLLER, &qos::active_controller())?;
     let active = node

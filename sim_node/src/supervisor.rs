@@ -387,7 +387,7 @@ impl Supervisor {
         let idx = match self.local_sources.iter().position(|s| s.name == name) {
             Some(i) => i,
             None => {
-                if self.local_sources.len() >= MAX_SOURCES {
+                if self.local_sources.len() >= MAX_SOURCES && !self.evict_one() {
                     return None;
                 }
                 let rec = Arc::new(SourceRecord {
@@ -409,6 +409,30 @@ impl Supervisor {
             .store(self.gate.tick_counter(), Ordering::Relaxed);
         rec.commands.fetch_add(1, Ordering::Relaxed);
         Some(rec)
+    }
+
+    /// Make room in a full registry: drop the least recently heard source that
+    /// is neither active nor the failover target, so names spoofed in bulk
+    /// cannot lock real controllers out (they are re-added when next heard).
+    fn evict_one(&mut self) -> bool {
+        let protected = |n: &str| n == self.active || self.cfg.failover.as_deref() == Some(n);
+        let Some(victim) = self
+            .local_sources
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !protected(&s.name))
+            .min_by_key(|(_, s)| s.last_heard_tick())
+            .map(|(i, _)| i)
+        else {
+            return false;
+        };
+        let rec = self.local_sources.swap_remove(victim);
+        self.gate
+            .sources
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|s| !Arc::ptr_eq(s, &rec));
+        true
     }
 
     /// Offer a command that already passed validation (finite numbers, right
@@ -676,14 +700,26 @@ mod tests {
     }
 
     #[test]
-    fn source_registry_is_bounded() {
+    fn source_registry_is_bounded_and_spoofed_names_cannot_lock_controllers_out() {
         let (mut s, g) = sup("lqr");
         s.begin_tick(0);
-        for i in 0..(MAX_SOURCES + 10) {
-            s.offer(&format!("c{i}"), 0, torque(0.0));
+        s.offer("lqr", 0, torque(0.0));
+        for k in 1..5 {
+            s.begin_tick(k);
+            for i in 0..(MAX_SOURCES + 10) {
+                s.offer(&format!("fake{k}_{i}"), k, torque(0.0));
+            }
         }
-        assert_eq!(g.sources().len(), MAX_SOURCES);
-        assert_eq!(s.offer("another", 0, torque(0.0)), Offer::TooManySources);
+        assert_eq!(g.sources().len(), MAX_SOURCES, "bounded");
+        assert!(
+            g.sources().iter().any(|(n, _, _)| n == "lqr"),
+            "the active one is kept"
+        );
+        // A real controller arriving after the flood is heard and can be switched to.
+        s.begin_tick(5);
+        assert_eq!(s.offer("gains", 5, torque(0.0)), Offer::Standby);
+        g.request("gains").unwrap();
+        assert_eq!(s.begin_tick(6).unwrap().to, "gains");
     }
 
     #[test]

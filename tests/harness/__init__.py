@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 import signal
 import subprocess
@@ -24,12 +23,63 @@ from pathlib import Path
 from typing import Callable
 
 REPO = Path(__file__).resolve().parents[2]
-_ids = itertools.count()
 
 
 def domain_id() -> int:
-    """A ROS_DOMAIN_ID unique within this process and spread across processes."""
-    return 1 + (os.getpid() * 13 + next(_ids) * 7) % 101
+    """A free ROS_DOMAIN_ID for one test (see :func:`free_domain`); give it
+    back with :func:`release_domain` (``Stack.close`` does)."""
+    return free_domain()
+
+
+_DOMAIN_LOCKS: dict[int, object] = {}
+
+
+def free_domain(lo: int = 1, hi: int = 101, attempts: int = 200) -> int:
+    """A ROS_DOMAIN_ID in [lo, hi] whose RTPS ports nobody on this host holds
+    right now (discovery multicast 7400+250·d and participant 0's unicast
+    7410+250·d, probed by binding them without SO_REUSEADDR), also locked
+    against other users of this function (flock on /tmp/stack-domains/<d>)
+    until the process exits or :func:`release_domain`. Other test sessions on
+    a shared machine pick domains without looking; this keeps our tests out
+    of theirs (and theirs out of ours while our participants hold the ports)."""
+    import fcntl
+    import random
+    import socket
+
+    lockdir = Path("/tmp/stack-domains")
+    lockdir.mkdir(exist_ok=True)
+    rng = random.Random(os.getpid() ^ time.time_ns())
+    for _ in range(attempts):
+        d = rng.randint(lo, hi)
+        if d in _DOMAIN_LOCKS:
+            continue
+        f = open(lockdir / str(d), "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        busy = False
+        for port in (7400 + 250 * d, 7410 + 250 * d, 7411 + 250 * d):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                busy = True
+            finally:
+                s.close()
+        if busy:
+            f.close()
+            continue
+        _DOMAIN_LOCKS[d] = f
+        return d
+    raise RuntimeError(f"no free ROS domain in [{lo}, {hi}]")
+
+
+def release_domain(d: int) -> None:
+    f = _DOMAIN_LOCKS.pop(d, None)
+    if f is not None:
+        f.close()
 
 
 def bin_dir() -> Path:
@@ -103,6 +153,7 @@ class Stack:
     """The processes of one test, all on one ROS_DOMAIN_ID."""
 
     def __init__(self, domain: int | None = None, logdir: Path | None = None):
+        self._own_domain = domain is None
         self.domain = domain if domain is not None else domain_id()
         self.logdir = logdir or Path(os.environ.get("STACK_LOG_DIR", "/tmp/stack-logs")) / f"d{self.domain}-{os.getpid()}-{time.time_ns()}"
         self.procs: list[Proc] = []
@@ -131,6 +182,8 @@ class Stack:
     def close(self) -> None:
         for p in reversed(self.procs):
             p.stop(timeout=2.0)
+        if self._own_domain:
+            release_domain(self.domain)
 
     def logs(self) -> str:
         return "\n".join(f"===== {p.name} ({' '.join(p.args)})\n{p.output()}" for p in self.procs)
@@ -220,6 +273,7 @@ class Ros:
         self.executor.add_node(self.node)
         self.recorders: dict[str, Recorder] = {}
         self._pubs: dict[str, object] = {}
+        self._param_clients: dict[str, object] = {}
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -279,9 +333,13 @@ class Ros:
 
     # -- parameters -----------------------------------------------------------
     def _param_client(self, node: str):
+        # One client per remote node: each new client is 12 more DDS endpoints
+        # that every participant discovers and keeps (a leak in long runs).
         from rclpy.parameter_client import AsyncParameterClient
 
-        return AsyncParameterClient(self.node, node)
+        if node not in self._param_clients:
+            self._param_clients[node] = AsyncParameterClient(self.node, node)
+        return self._param_clients[node]
 
     def _await(self, future, timeout: float):
         deadline = time.monotonic() + timeout

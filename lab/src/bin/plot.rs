@@ -242,7 +242,7 @@ fn run(cli: &Cli) -> lab::Result<String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = msgs::cli::parse_or_exit("plot");
     match run(&cli) {
         Ok(summary) => {
             print!("{summary}");

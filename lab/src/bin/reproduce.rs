@@ -25,7 +25,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = msgs::cli::parse_or_exit("reproduce");
     let mut ids: Vec<String> = Vec::new();
     for f in &cli.figures {
         let f = f.to_ascii_lowercase();

@@ -184,7 +184,7 @@ fn run(cli: &Cli) -> lab::Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = msgs::cli::parse_or_exit("sweep");
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => lab::report_error("sweep", &e),
