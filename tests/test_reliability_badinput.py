@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from harness import Stack, binary, diag_status, diag_values, stamp_s, wait_until
+from harness.netns import free_domain, release_domain
 from harness import fuzzwire as fw
 
 SEED = int(os.environ.get("STACK_FUZZ_SEED", "0")) or random.randrange(1, 2**31)
@@ -29,6 +30,35 @@ N_STATES = 2000
 N_DATAGRAMS = 3000
 
 
+@pytest.fixture
+def stack(request, require_bins):
+    """The conftest's `stack`, on a domain no other session on this host is
+    using right now (shared CI boxes run other stacks concurrently)."""
+    d = free_domain()
+    s = Stack(domain=d)
+    yield s
+    s.close()
+    release_domain(d)
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()}")
+
+
+@pytest.fixture(autouse=True)
+def _deadline(request):
+    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
+    # then its per-test `timeout` marks apply and this fallback steps aside.
+    if request.config.pluginmanager.hasplugin("timeout"):
+        yield
+        return
+    def boom(*_):
+        raise TimeoutError("test exceeded its 240 s deadline")
+
+    old = signal.signal(signal.SIGALRM, boom)
+    signal.alarm(240)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
 
 
 def last_diag(rec):
@@ -201,24 +231,21 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     NaN or ∞ on /joint_command. Their stamps are off the tick grid, so their
     answers can never be applied either."""
     rng = random.Random(SEED + 1)
-    # The liar's endpoints exist before the nodes start, so they are matched
-    # as the nodes join (late-joining endpoint discovery between Fast DDS and
-    # RustDDS is slow under load; this test is not about discovery).
-    ros = ros_factory(name="liar")
-    pub = ros.publisher("/joint_states")
-    liar = ros.publisher("/active_controller")
-    cmds = ros.record("/joint_command")
-    diag = ros.record("/diagnostics")
     sim = stack.sim("--active", "gains", "--initial-angle-rad", "0.1")
     ctls = [stack.controller(law) for law in ("lqr", "gains", "servo", "open_loop")]
+    ros = ros_factory(name="liar")
+    cmds = ros.record("/joint_command")
+    diag = ros.record("/diagnostics")
     assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
                                   for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
+    pub = ros.publisher("/joint_states")
     assert ros.wait_subscribers("/joint_states", 4, timeout=30), (
         f"{pub.get_subscription_count()} subscribers matched; alive: {[c.alive() for c in ctls]}; "
         f"graph: {sorted(i.node_name for i in ros.node.get_subscriptions_info_by_topic('/joint_states'))}")
     from std_msgs.msg import String
 
     publish_paced(pub, list(fw.malformed_states(rng, N_STATES, "ankle")), 4.0)
+    liar = ros.publisher("/active_controller")
     for _ in range(100):
         liar.publish(String(data=rng.choice(["", "lqr", "servo", "nobody", "x" * 1000, "\x07"])))
     time.sleep(2.0)
