@@ -238,6 +238,8 @@ def test_bad_input_is_rejected_counted_and_the_sim_keeps_ticking(stack, ros):
             pub.publish(m)
     imp = WrenchStamped()
     imp.wrench.torque.y = float("nan")
+    ros.wait_subscribers("/impulse")
+    time.sleep(0.5)  # the sim's reader must also have matched our new writer
     for _ in range(5):
         ros.publisher("/impulse").publish(imp)
     time.sleep(2.5)

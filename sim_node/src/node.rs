@@ -305,6 +305,8 @@ struct Sim {
     last_state: TickOutput,
     log: Vec<TickRecord>,
     period: Duration,
+    /// The watchdog label last shown in diagnostics.
+    last_watchdog: Option<&'static str>,
 }
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
@@ -400,6 +402,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         last_state,
         log: Vec::with_capacity(log_capacity),
         period,
+        last_watchdog: None,
     };
     info!(
         "sim '{}' up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
@@ -936,14 +939,9 @@ impl Sim {
             Source::Fallback => inc(&s.fallback_ticks),
         }
         let label = d.watchdog.label();
-        let changed = {
-            let snap = self
-                .shared
-                .snapshot
-                .lock()
-                .unwrap_or_else(|e| e.into_inner());
-            snap.watchdog != label
-        };
+        // Compared locally: the snapshot mutex is taken only on a change.
+        let changed = self.last_watchdog != Some(label);
+        self.last_watchdog = Some(label);
         if d.became_lost {
             inc(&s.lost_events);
             let fb = self.cfg.fallback_name.clone();
