@@ -20,6 +20,15 @@ os.environ.setdefault("ROS_DISTRO", "kilted")
 def pytest_configure(config):
     config.addinivalue_line("markers", "netns: needs root and ip netns")
     config.addinivalue_line("markers", "soak: long soak tests (STACK_LONG_TESTS=1)")
+    config.addinivalue_line("markers", "disruptive: floods DDS from this process; runs last")
+
+
+def pytest_collection_modifyitems(config, items):
+    # After a flood of ~15k malformed messages and garbage datagrams, this
+    # process's Fast DDS matches new endpoints slowly for a while; tests marked
+    # `disruptive` run last so they cannot disturb other tests' discovery.
+    # The sort is stable: everything else keeps its order.
+    items.sort(key=lambda it: it.get_closest_marker("disruptive") is not None)
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)

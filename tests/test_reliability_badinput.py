@@ -93,7 +93,56 @@ def publish_paced(pub, items, seconds: float) -> None:
             time.sleep(sleep)
 
 
+def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_factory):
+    """Fake /joint_states (NaN/∞, absurd magnitudes, wrong lengths) and garbage
+    /active_controller: every controller law keeps running and never puts a
+    NaN or ∞ on /joint_command. Their stamps are off the tick grid, so their
+    answers can never be applied either."""
+    rng = random.Random(SEED + 1)
+    sim = stack.sim("--active", "gains", "--initial-angle-rad", "0.1")
+    ctls = [stack.controller(law) for law in ("lqr", "gains", "servo", "open_loop")]
+    ros = ros_factory(name="liar")
+    cmds = ros.record("/joint_command")
+    diag = ros.record("/diagnostics")
+    assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
+                                  for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
+    pub = ros.publisher("/joint_states")
+    # Late-joining endpoint discovery between rclpy (Fast DDS) and RustDDS
+    # readers is sometimes slow late in a long suite (README, known limits):
+    # wait for all four, go on with at least two, and below check exactly the
+    # controllers that demonstrably got the fake states.
+    ros.wait_subscribers("/joint_states", 4, timeout=60)
+    assert ros.wait_subscribers("/joint_states", 2, timeout=1), (
+        f"{pub.get_subscription_count()} subscribers matched; alive: {[c.alive() for c in ctls]}; "
+        f"graph: {sorted(i.node_name for i in ros.node.get_subscriptions_info_by_topic('/joint_states'))}")
+    from std_msgs.msg import String
+
+    publish_paced(pub, list(fw.malformed_states(rng, N_STATES, "ankle")), 4.0)
+    liar = ros.publisher("/active_controller")
+    for _ in range(100):
+        liar.publish(String(data=rng.choice(["", "lqr", "servo", "nobody", "x" * 1000, "\x07"])))
+    time.sleep(2.0)
+    assert sim.alive() and all(c.alive() for c in ctls), stack.logs()[-4000:]
+    bad = [(m.header.frame_id, list(m.velocity), list(m.effort)) for m in cmds.msgs()
+           if not (fw.finite(m.effort) and fw.finite(m.velocity))]
+    assert not bad, f"non-finite commands published: {bad[:10]}"
+    # Fake states carry stamps sim time never reaches (< 0 or >= 1e5 s): a
+    # controller that answered one was fed the malformed stream.
+    reached = {m.header.frame_id for m in cmds.msgs()
+               if m.header.stamp.sec < 0 or m.header.stamp.sec >= 100_000}
+    assert len(reached) >= 2, f"fake states reached only {reached}"
+    print(f"malformed states reached {sorted(reached)}; none answered with NaN/inf")
+    c = counters(diag)[0]
+    # The sim's loop was unaffected: gains still in charge, commands applied.
+    n0 = int(c["applied_commands"])
+    time.sleep(1.5)
+    c = counters(diag)[0]
+    assert int(c["applied_commands"]) > n0 + 20, c
+    assert diag_values(last_diag(diag), "watchdog")["active_controller"] == "gains"
+
+
 @pytest.mark.timeout(300)
+@pytest.mark.disruptive
 def test_malformed_flood_is_rejected_counted_and_applies_nothing(stack, ros_factory):
     print(f"fuzz seed {SEED} (STACK_FUZZ_SEED={SEED} to replay)")
     rng = random.Random(SEED)
@@ -223,54 +272,6 @@ def test_malformed_flood_is_rejected_counted_and_applies_nothing(stack, ros_fact
     assert wait_until(lambda: int(counters(diag)[1].get("applied", 0)) == 1, 5), counters(diag)[1]
     wd = diag_status(last_diag(diag), "watchdog")
     assert diag_values(last_diag(diag), "watchdog")["state"] in ("ok", "stale"), wd
-
-
-def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_factory):
-    """Fake /joint_states (NaN/∞, absurd magnitudes, wrong lengths) and garbage
-    /active_controller: every controller law keeps running and never puts a
-    NaN or ∞ on /joint_command. Their stamps are off the tick grid, so their
-    answers can never be applied either."""
-    rng = random.Random(SEED + 1)
-    sim = stack.sim("--active", "gains", "--initial-angle-rad", "0.1")
-    ctls = [stack.controller(law) for law in ("lqr", "gains", "servo", "open_loop")]
-    ros = ros_factory(name="liar")
-    cmds = ros.record("/joint_command")
-    diag = ros.record("/diagnostics")
-    assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
-                                  for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
-    pub = ros.publisher("/joint_states")
-    # Late-joining endpoint discovery between rclpy (Fast DDS) and RustDDS
-    # readers is sometimes slow late in a long suite (README, known limits):
-    # wait for all four, go on with at least two, and below check exactly the
-    # controllers that demonstrably got the fake states.
-    ros.wait_subscribers("/joint_states", 4, timeout=60)
-    assert ros.wait_subscribers("/joint_states", 2, timeout=1), (
-        f"{pub.get_subscription_count()} subscribers matched; alive: {[c.alive() for c in ctls]}; "
-        f"graph: {sorted(i.node_name for i in ros.node.get_subscriptions_info_by_topic('/joint_states'))}")
-    from std_msgs.msg import String
-
-    publish_paced(pub, list(fw.malformed_states(rng, N_STATES, "ankle")), 4.0)
-    liar = ros.publisher("/active_controller")
-    for _ in range(100):
-        liar.publish(String(data=rng.choice(["", "lqr", "servo", "nobody", "x" * 1000, "\x07"])))
-    time.sleep(2.0)
-    assert sim.alive() and all(c.alive() for c in ctls), stack.logs()[-4000:]
-    bad = [(m.header.frame_id, list(m.velocity), list(m.effort)) for m in cmds.msgs()
-           if not (fw.finite(m.effort) and fw.finite(m.velocity))]
-    assert not bad, f"non-finite commands published: {bad[:10]}"
-    # Fake states carry stamps sim time never reaches (< 0 or >= 1e5 s): a
-    # controller that answered one was fed the malformed stream.
-    reached = {m.header.frame_id for m in cmds.msgs()
-               if m.header.stamp.sec < 0 or m.header.stamp.sec >= 100_000}
-    assert len(reached) >= 2, f"fake states reached only {reached}"
-    print(f"malformed states reached {sorted(reached)}; none answered with NaN/inf")
-    c = counters(diag)[0]
-    # The sim's loop was unaffected: gains still in charge, commands applied.
-    n0 = int(c["applied_commands"])
-    time.sleep(1.5)
-    c = counters(diag)[0]
-    assert int(c["applied_commands"]) > n0 + 20, c
-    assert diag_values(last_diag(diag), "watchdog")["active_controller"] == "gains"
 
 
 def test_source_registry_cannot_be_filled_by_fake_frame_ids(stack, ros_factory):

@@ -140,9 +140,14 @@ def check(r: dict, strict_watchdog: bool, min_tick_ratio: float = 0.9, pendulum:
     # No growth. RustDDS's caches fill up over the first ~20k samples (RSS
     # rises ~6-9 MB, then stays flat: measured 45 s at 1 kHz), so the test is
     # on the second half of the run (flat within 2 MB) plus a bound overall.
+    # A short run's second half is still inside that warm-up, so the flatness
+    # check applies once the first half covers it (>= 40k ticks) or to the
+    # long soaks (>= 5 min); the overall bound applies to every run.
+    steady = r["ticks"] >= 40_000 or r["seconds"] >= 300
     for k in r["rss_start_kb"]:
         assert r["rss_end_kb"][k] - r["rss_start_kb"][k] < 16_000, f"{k} RSS grew: {r}"
-        assert r["rss_end_kb"][k] - r["rss_mid_kb"][k] < 2_000, f"{k} RSS still growing in the second half: {r}"
+        if steady:
+            assert r["rss_end_kb"][k] - r["rss_mid_kb"][k] < 2_000, f"{k} RSS still growing in the second half: {r}"
 
 
 @pytest.mark.timeout(300)
