@@ -101,11 +101,19 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     rng = random.Random(SEED + 1)
     sim = stack.sim("--active", "gains", "--initial-angle-rad", "0.1")
     ctls = [stack.controller(law) for law in ("lqr", "gains", "servo", "open_loop")]
-    ros = ros_factory(name="liar")
-    cmds = ros.record("/joint_command")
-    diag = ros.record("/diagnostics")
-    assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
-                                  for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
+    # Setup, not the property: inside a long suite a fresh rclpy participant
+    # sometimes does not discover five new RustDDS participants in time (README,
+    # known limits); a new observer participant does. Up to 3 observers.
+    heard_all = lambda d: all(int(counters(d)[0].get(f"heard_{n}", 0)) > 10  # noqa: E731
+                              for n in ("lqr", "gains", "servo", "open_loop"))
+    for attempt in range(3):
+        ros = ros_factory(name=f"liar{attempt}")
+        cmds = ros.record("/joint_command")
+        diag = ros.record("/diagnostics")
+        if wait_until(lambda: heard_all(diag), 30):
+            break
+        ros.close()
+    assert heard_all(diag), counters(diag)[0]
     pub = ros.publisher("/joint_states")
     # Late-joining endpoint discovery between rclpy (Fast DDS) and RustDDS
     # readers is sometimes slow late in a long suite (README, known limits):
