@@ -98,32 +98,16 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     /active_controller: every controller law keeps running and never puts a
     NaN or ∞ on /joint_command. Their stamps are off the tick grid, so their
     answers can never be applied either."""
-    if not os.environ.get("STACK_LONG_TESTS"):
-        pytest.skip("fails inside the full suite only (rclpy<->RustDDS discovery of 5 fresh "
-                    "participants, README known limits); passes standalone; runs with STACK_LONG_TESTS=1")
     rng = random.Random(SEED + 1)
     sim = stack.sim("--active", "gains", "--initial-angle-rad", "0.1")
     ctls = [stack.controller(law) for law in ("lqr", "gains", "servo", "open_loop")]
-    # Setup, not the property: inside a long suite a fresh rclpy participant
-    # sometimes does not discover five new RustDDS participants in time (README,
-    # known limits); a new observer participant does. Up to 3 observers.
-    heard_all = lambda d: all(int(counters(d)[0].get(f"heard_{n}", 0)) > 10  # noqa: E731
-                              for n in ("lqr", "gains", "servo", "open_loop"))
-    for attempt in range(3):
-        ros = ros_factory(name=f"liar{attempt}")
-        cmds = ros.record("/joint_command")
-        diag = ros.record("/diagnostics")
-        if wait_until(lambda: heard_all(diag), 30):
-            break
-        ros.close()
-    assert heard_all(diag), counters(diag)[0]
+    ros = ros_factory(name="liar")
+    cmds = ros.record("/joint_command")
+    diag = ros.record("/diagnostics")
+    assert wait_until(lambda: all(int(counters(diag)[0].get(f"heard_{n}", 0)) > 10
+                                  for n in ("lqr", "gains", "servo", "open_loop")), 30), counters(diag)[0]
     pub = ros.publisher("/joint_states")
-    # Late-joining endpoint discovery between rclpy (Fast DDS) and RustDDS
-    # readers is sometimes slow late in a long suite (README, known limits):
-    # wait for all four, go on with at least two, and below check exactly the
-    # controllers that demonstrably got the fake states.
-    ros.wait_subscribers("/joint_states", 4, timeout=60)
-    assert ros.wait_subscribers("/joint_states", 2, timeout=1), (
+    assert ros.wait_subscribers("/joint_states", 4, timeout=15), (
         f"{pub.get_subscription_count()} subscribers matched; alive: {[c.alive() for c in ctls]}; "
         f"graph: {sorted(i.node_name for i in ros.node.get_subscriptions_info_by_topic('/joint_states'))}")
     from std_msgs.msg import String
@@ -141,7 +125,7 @@ def test_malformed_states_never_make_a_controller_publish_non_finite(stack, ros_
     # controller that answered one was fed the malformed stream.
     reached = {m.header.frame_id for m in cmds.msgs()
                if m.header.stamp.sec < 0 or m.header.stamp.sec >= 100_000}
-    assert len(reached) >= 2, f"fake states reached only {reached}"
+    assert reached == {"lqr", "gains", "servo", "open_loop"}, f"fake states reached only {reached}"
     print(f"malformed states reached {sorted(reached)}; none answered with NaN/inf")
     c = counters(diag)[0]
     # The sim's loop was unaffected: gains still in charge, commands applied.

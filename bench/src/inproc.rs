@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use control::{build, Command, Law, LawParams, State};
+use control::{build, Law, LawParams, State};
 use serde::Serialize;
 use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickInput};
 
@@ -113,18 +113,8 @@ pub fn lockstep_in_process(rate_hz: f64, seconds: f64) -> anyhow::Result<f64> {
                 position_rad: state.theta_rad,
                 velocity_rad_s: state.omega_rad_s,
             })?;
-            let actuation = match cmd {
-                Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
-                Command::Motor {
-                    velocity_rad_s,
-                    max_torque_nm,
-                } => Actuation::Motor {
-                    velocity_rad_s,
-                    max_torque_nm,
-                },
-            };
             state = sim.tick(&TickInput {
-                actuation,
+                actuation: lab::run::actuation(cmd),
                 impulse_torque_nm: [0.0; 3],
             })?;
             ticks += 1;

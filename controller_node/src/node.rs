@@ -139,17 +139,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         .create_subscription::<StringMsg>(&t, Some(qos::active_controller()))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
 
-    let spinner = node
-        .spinner()
-        .map_err(|e| anyhow::anyhow!("spinner: {e:?}"))?;
-    std::thread::Builder::new()
-        .name("ros-spinner".into())
-        .spawn(move || {
-            if let Err(e) = smol::block_on(spinner.spin()) {
-                warn!("spinner stopped: {e:?}");
-            }
-        })
-        .context("spawn spinner")?;
+    msgs::context::spawn_spinner(&mut node)?;
     shared.started.store(true, Ordering::Release);
 
     let counters = Counters::default();

@@ -29,6 +29,21 @@ use sim_core::{Actuation, Scenario, ScenarioConfig, TickInput, MAX_ABS_TORQUE_NM
 
 use crate::{LabError, Result};
 
+/// What the sim does with a law's command: torque held for the tick, or the joint motor
+/// driven at the commanded velocity (`sim_node` maps a `/joint_command` the same way).
+pub fn actuation(cmd: Command) -> Actuation {
+    match cmd {
+        Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
+        Command::Motor {
+            velocity_rad_s,
+            max_torque_nm,
+        } => Actuation::Motor {
+            velocity_rad_s,
+            max_torque_nm,
+        },
+    }
+}
+
 /// An impulse: a torque about the joint axis (N·m) held for the one tick that starts at
 /// `at_s` (rounded to the nearest tick), like `sim_node --impulse-at T:TORQUE`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -385,16 +400,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
                 break;
             }
         };
-        let actuation = match cmd {
-            Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
-            Command::Motor {
-                velocity_rad_s,
-                max_torque_nm,
-            } => Actuation::Motor {
-                velocity_rad_s,
-                max_torque_nm,
-            },
-        };
+        let actuation = actuation(cmd);
         if let Actuation::Torque { torque_nm } = actuation {
             if torque_nm.abs() > MAX_ABS_TORQUE_NM {
                 sample.torque_nm = torque_nm;

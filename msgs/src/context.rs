@@ -5,7 +5,7 @@
 //! port formula stays below 65535 on Linux). Use one context per node (or per process): two
 //! nodes in one context occasionally failed to match in our measurements.
 
-use ros2_client::{Context, ContextOptions};
+use ros2_client::{Context, ContextOptions, Node};
 
 /// The largest domain id ROS 2 accepts on Linux.
 pub const MAX_DOMAIN_ID: u16 = 232;
@@ -69,6 +69,35 @@ pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
 /// A context on the domain named by `ROS_DOMAIN_ID`.
 pub fn ros_context() -> Result<Context, ContextError> {
     ros_context_for_domain(domain_id_from_env()?)
+}
+
+/// Why a node's spinner thread could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SpinnerError {
+    /// ros2-client refused to make a spinner (one already exists for this node).
+    #[error("ros2-client spinner: {0:?}")]
+    Create(ros2_client::CreateError),
+    /// The OS could not start the thread.
+    #[error("spawning the ros-spinner thread: {0}")]
+    Spawn(#[from] std::io::Error),
+}
+
+/// Run the node's ros2-client spinner (graph events, parameter services, `/rosout`) on its own
+/// thread, named `ros-spinner` so it is recognisable in `top -H` and in profiles.
+///
+/// A dedicated OS thread rather than a task on the node's executor: the nodes' control loops
+/// block on fixed-grid deadlines, and the spinner must keep answering discovery and parameter
+/// requests while they do. It runs until the node is dropped; an error it stops with is logged.
+pub fn spawn_spinner(node: &mut Node) -> Result<(), SpinnerError> {
+    let spinner = node.spinner().map_err(SpinnerError::Create)?;
+    std::thread::Builder::new()
+        .name("ros-spinner".into())
+        .spawn(move || {
+            if let Err(e) = smol::block_on(spinner.spin()) {
+                tracing::error!("spinner stopped: {e:?}");
+            }
+        })?;
+    Ok(())
 }
 
 #[cfg(test)]

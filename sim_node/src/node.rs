@@ -361,17 +361,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     let (diag_tx, diag_rx) = smol::channel::bounded::<()>(16);
     start_diagnostics(&mut node, &cfg, joint, Arc::clone(&shared), diag_rx)?;
 
-    let spinner = node
-        .spinner()
-        .map_err(|e| anyhow::anyhow!("spinner: {e:?}"))?;
-    std::thread::Builder::new()
-        .name("ros-spinner".into())
-        .spawn(move || {
-            if let Err(e) = smol::block_on(spinner.spin()) {
-                error!("spinner stopped: {e:?}");
-            }
-        })
-        .context("spawn spinner")?;
+    msgs::context::spawn_spinner(&mut node)?;
     shared.started.store(true, Ordering::Release);
 
     let period = Duration::from_secs_f64(cfg.period_s());

@@ -253,6 +253,23 @@ def msg_type(topic: str):
     return getattr(importlib.import_module(mod), name)
 
 
+def _fastdds_verbosity(level: str | None) -> None:
+    """Debugging aid: ``STACK_FASTDDS_LOG=warning`` (or ``info``) makes Fast DDS
+    print its own warnings (discovery, matching, deserialisation) to stdout.
+    rmw_fastrtps leaves Fast DDS at its default, errors only, and exposes no
+    setting for it, so this calls ``eprosima::fastdds::dds::Log::SetVerbosity``
+    in the libfastdds the process already loaded."""
+    if not level:
+        return
+    import ctypes
+
+    kinds = {"error": 0, "warning": 1, "info": 2}
+    with open("/proc/self/maps") as maps:
+        path = next(ln.split()[-1] for ln in maps if "/libfastdds.so" in ln)
+    lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+    lib._ZN8eprosima7fastdds3dds3Log12SetVerbosityENS2_4KindE(ctypes.c_int(kinds[level.lower()]))
+
+
 class Ros:
     """An rclpy node on `domain`, spun in a background thread."""
 
@@ -264,6 +281,7 @@ class Ros:
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
+        _fastdds_verbosity(os.environ.get("STACK_FASTDDS_LOG"))
         self.node = rclpy.create_node(
             name,
             context=self.ctx,
