@@ -1,4 +1,5 @@
-//! Building a ros2-client [`Context`] that honours `ROS_DOMAIN_ID`.
+//! Building a ros2-client [`Context`] that honours `ROS_DOMAIN_ID`, and starting a node's
+//! spinner thread ([`spawn_spinner`]).
 //!
 //! ros2-client 0.12's `Context::new()` always joins domain 0; these helpers read the variable
 //! like rcl does (unset or empty → 0) and validate it (0..=232, the range for which the RTPS
