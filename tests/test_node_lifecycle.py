@@ -69,6 +69,8 @@ def test_services_and_parameters_answer_while_lockstep_runs_flat_out(stack, ros)
         t0 = time.monotonic()
         assert ros.get_param("/sim", "active_controller") == "gains"
         assert time.monotonic() - t0 < 2.0
+    # Likewise the first service call discovers /sim/pause (resuming a running sim is a no-op).
+    assert ros.call("/sim/pause", "std_srvs/srv/SetBool", data=False).success
     t0 = time.monotonic()
     r = ros.call("/sim/pause", "std_srvs/srv/SetBool", data=True)
     assert r.success and time.monotonic() - t0 < 2.0

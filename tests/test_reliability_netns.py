@@ -139,6 +139,9 @@ def test_closed_loop_across_hosts_failover_and_recovery(lab):
     # Watchdog: lqr lost after TIMEOUT_TICKS stale ticks, gains in the next tick.
     # Wall-clock bound kept loose (2-core CI shared with builds): behaviour first.
     assert t_failover - t_cut < (TIMEOUT_TICKS + 2) / RATE + 1.5, f"failover took {t_failover - t_cut:.3f} s"
+    # /diagnostics is 1 Hz: the first one published after the failover says so.
+    assert wait_until(lambda: diag(obs, "watchdog")[2].get("lost_controller") == "lqr", 3.0, 0.05), \
+        diag(obs, "watchdog")[2]
     wd = diag(obs, "watchdog")[2]
     assert wd.get("lost_controller") == "lqr" and int(wd.get("lost_events", 0)) >= 1, wd
 

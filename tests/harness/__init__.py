@@ -292,6 +292,7 @@ class Ros:
         self.recorders: dict[str, Recorder] = {}
         self._pubs: dict[str, object] = {}
         self._param_clients: dict[str, object] = {}
+        self._service_clients: dict[tuple[str, str], object] = {}
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -399,16 +400,19 @@ class Ros:
 
         pkg, name = srv_type.split("/srv/") if "/srv/" in srv_type else srv_type.split("/")
         srv = getattr(importlib.import_module(f"{pkg}.srv"), name)
-        client = self.node.create_client(srv, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {service} not available")
-            req = srv.Request()
-            for k, v in fields.items():
-                setattr(req, k, v)
-            return self._await(client.call_async(req), timeout)
-        finally:
-            self.node.destroy_client(client)
+        # One client per service, kept (like the parameter clients): a new
+        # client is new DDS endpoints, and its discovery would be timed with
+        # every call.
+        key = (service, srv_type)
+        client = self._service_clients.get(key)
+        if client is None:
+            client = self._service_clients[key] = self.node.create_client(srv, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {service} not available")
+        req = srv.Request()
+        for k, v in fields.items():
+            setattr(req, k, v)
+        return self._await(client.call_async(req), timeout)
 
     # -- graph ----------------------------------------------------------------
     def node_names(self) -> list[str]:
