@@ -24,9 +24,10 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    # After a flood of ~15k malformed messages and garbage datagrams, this
-    # process's Fast DDS matches new endpoints slowly for a while; tests marked
-    # `disruptive` run last so they cannot disturb other tests' discovery.
+    # Tests marked `disruptive` (a flood of ~15k malformed messages and garbage
+    # datagrams from this process) run last, so a flood's after-effects cannot
+    # skew the timing of other tests. (Slow matching seen after the flood was
+    # measured before the RustDDS SPDP fix, third_party/PATCHES.md.)
     # The sort is stable: everything else keeps its order.
     items.sort(key=lambda it: it.get_closest_marker("disruptive") is not None)
 
