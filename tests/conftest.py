@@ -1,6 +1,7 @@
-"""Fixtures for the cross-process tests: every test gets its own
-ROS_DOMAIN_ID, its child processes are killed on teardown (also when the test
-fails), and their logs are printed when it fails."""
+"""Fixtures for the cross-process tests (all on the one harness in
+``harness/``): every test gets its own ROS_DOMAIN_ID, its child processes are
+killed on teardown (also when the test fails), and their logs are printed when
+it fails. The markers are declared in pytest.ini."""
 
 from __future__ import annotations
 
@@ -12,15 +13,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from harness import Ros, Stack, bin_dir  # noqa: E402
+from harness import Ros, Stack, binary  # noqa: E402
 
 os.environ.setdefault("ROS_DISTRO", "kilted")
-
-
-def pytest_configure(config):
-    config.addinivalue_line("markers", "netns: needs root and ip netns")
-    config.addinivalue_line("markers", "soak: long soak tests (STACK_LONG_TESTS=1)")
-    config.addinivalue_line("markers", "disruptive: floods DDS from this process; runs last")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -41,16 +36,14 @@ def pytest_runtest_makereport(item, call):
 
 @pytest.fixture
 def require_bins():
+    """Skip (or fail, with STACK_REQUIRE_BINS) unless sim_node and controller_node are built."""
     for b in ("sim_node", "controller_node"):
-        if not (bin_dir() / b).is_file():
-            msg = f"{bin_dir() / b} is not built (cargo build --release --workspace)"
-            if os.environ.get("STACK_REQUIRE_BINS"):
-                pytest.fail(msg)
-            pytest.skip(msg)
+        binary(b)
 
 
 @pytest.fixture
-def stack(request, require_bins):
+def stack(request):
+    # A binary it is asked to start that is not built skips (or fails) the test there.
     s = Stack()
     yield s
     s.close()

@@ -1,7 +1,9 @@
 """Interop of the Rust `msgs` crate with real rclpy (Fast DDS), both directions.
 
 Uses the test-fixture binary `msgs_interop_probe` (msgs/src/bin/msgs_interop_probe.rs), which
-publishes / echoes / serves the msgs types with the QoS profiles of msgs::qos.
+publishes / echoes / serves the msgs types with the QoS profiles of msgs::qos. The probe runs as a
+child of the `stack` fixture; `ros` (conftest) is the rclpy side, in its own context on the stack's
+domain.
 """
 
 from __future__ import annotations
@@ -14,8 +16,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from msgs_probe_util import Children, RclpyEnv, bin_path, children, domain, ros  # noqa: E402,F401  (fixtures)
+from harness import binary, wait_until
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -51,20 +52,24 @@ TYPES = {
 }
 
 
+PROBE = "msgs_interop_probe"
+
+
 @pytest.fixture
 def probe() -> Path:
-    return bin_path("msgs_interop_probe")
+    return binary(PROBE)
 
 
+def run_probe(stack, *args: str, timeout: float = 10.0) -> str:
+    """The probe's stdout for one command; it must exit 0 within `timeout` s."""
+    p = stack.run("probe", PROBE, *args, timeout=timeout)
+    assert p.returncode == 0, f"{PROBE} {' '.join(args)} exited {p.returncode}: {p.stderr_lines()[-5:]}"
+    return p.stdout()
 
 
-def run_probe(probe: Path, *args: str, timeout: float = 10.0) -> str:
-    import subprocess
-
-    out = subprocess.run(
-        [str(probe), *args], capture_output=True, text=True, timeout=timeout, check=True
-    )
-    return out.stdout
+def json_lines(child) -> list[dict]:
+    """The JSON objects the probe printed, one per stdout line."""
+    return [json.loads(line) for line in child.stdout_lines() if line.startswith("{")]
 
 
 # --- helpers converting rclpy messages to the probe's JSON (serde form of msgs structs) ---
@@ -135,11 +140,11 @@ def get_package_share_directory(pkg: str) -> str:
 
 
 @pytest.mark.parametrize("msgtype", sorted(TYPES))
-def test_schema_is_installed_msg_text_and_parses(probe, msgtype):
+def test_schema_is_installed_msg_text_and_parses(probe, stack, msgtype):
     """The ros2msg schema = the Kilted .msg files verbatim, joined as rosbag2 does; rosbags parses it."""
     from rosbags.typesys import get_types_from_msg
 
-    schema = run_probe(probe, "schema", "--type", msgtype)
+    schema = run_probe(stack, "schema", "--type", msgtype)
     parts = schema.split("\n" + SEPARATOR + "\n")
     pkg, _, name = msgtype.split("/")
     top = Path(get_package_share_directory(pkg), "msg", f"{name}.msg").read_text()
@@ -160,7 +165,7 @@ def test_schema_is_installed_msg_text_and_parses(probe, msgtype):
     assert fields == list(TYPES[msgtype].get_fields_and_field_types().keys())
 
 
-def test_cdr_bytes_decode_in_rclpy(probe):
+def test_cdr_bytes_decode_in_rclpy(probe, stack):
     js = {
         "header": {"stamp": {"sec": 7, "nanosec": 33333333}, "frame_id": "lqr"},
         "name": ["ankle"],
@@ -169,7 +174,7 @@ def test_cdr_bytes_decode_in_rclpy(probe):
         "effort": [3.0e-7],
     }
     raw = bytes.fromhex(
-        run_probe(probe, "cdr", "--type", "sensor_msgs/msg/JointState", "--json", json.dumps(js)).strip()
+        run_probe(stack, "cdr", "--type", "sensor_msgs/msg/JointState", "--json", json.dumps(js)).strip()
     )
     assert raw[:4] == b"\x00\x01\x00\x00"
     m = deserialize_message(raw, JointState)
@@ -188,7 +193,7 @@ def test_cdr_bytes_decode_in_rclpy(probe):
     }
     raw = bytes.fromhex(
         run_probe(
-            probe, "cdr", "--type", "diagnostic_msgs/msg/DiagnosticArray", "--json", json.dumps(diag)
+            stack, "cdr", "--type", "diagnostic_msgs/msg/DiagnosticArray", "--json", json.dumps(diag)
         ).strip()
     )
     m = deserialize_message(raw, DiagnosticArray)
@@ -199,24 +204,25 @@ def test_cdr_bytes_decode_in_rclpy(probe):
 # --- DDS: Rust -> rclpy -----------------------------------------------------------------------
 
 
-def rust_to_rclpy(probe, children, ros, msgtype, topic, template, count, qos, pyqos, pycls):
-    node = ros.node("py_listener")
+def rust_to_rclpy(stack, ros, msgtype, topic, template, count, qos, pyqos, pycls):
+    node = ros.add_node("py_listener")
     got = []
     node.create_subscription(pycls, topic, got.append, pyqos)
-    child = children.start(
-        [probe, "pub", "--type", msgtype, "--topic", topic, "--json", template,
-         "--count", str(count), "--interval-ms", "20"] + (["--qos", qos] if qos else [])
+    child = stack.start(
+        "probe", PROBE, "pub", "--type", msgtype, "--topic", topic, "--json", template,
+        "--count", str(count), "--interval-ms", "20", *(["--qos", qos] if qos else []),
+        separate_stderr=True,
     )
     assert ros.spin_until(lambda: len(got) >= count, timeout=15), (
-        f"got {len(got)} of {count}; probe: {child.all_lines[-5:]} {child.stderr_lines[-5:]}"
+        f"got {len(got)} of {count}; probe: {child.stdout_lines()[-5:]} {child.stderr_lines()[-5:]}"
     )
     return got
 
 
-def test_joint_state_rust_to_rclpy(probe, children, ros):
+def test_joint_state_rust_to_rclpy(probe, stack, ros):
     t = ('{"header":{"stamp":{"sec":{i},"nanosec":33333333},"frame_id":"sim"},'
          '"name":["ankle"],"position":[0.{i}],"velocity":[-{i}.5],"effort":[1e-9]}')
-    got = rust_to_rclpy(probe, children, ros, "sensor_msgs/msg/JointState", "/joint_states",
+    got = rust_to_rclpy(stack, ros, "sensor_msgs/msg/JointState", "/joint_states",
                         t, 5, None, RELIABLE_10, JointState)
     for i, m in enumerate(got[:5]):
         assert m.header.stamp.sec == i and m.header.stamp.nanosec == 33333333
@@ -227,20 +233,20 @@ def test_joint_state_rust_to_rclpy(probe, children, ros):
         assert list(m.effort) == [1e-9]
 
 
-def test_wrench_stamped_rust_to_rclpy(probe, children, ros):
+def test_wrench_stamped_rust_to_rclpy(probe, stack, ros):
     t = ('{"header":{"stamp":{"sec":2,"nanosec":{i}},"frame_id":"world"},'
          '"wrench":{"force":{"x":0.0,"y":0.0,"z":0.0},"torque":{"x":1.0,"y":{i}.25,"z":-3.0}}}')
-    got = rust_to_rclpy(probe, children, ros, "geometry_msgs/msg/WrenchStamped", "/impulse",
+    got = rust_to_rclpy(stack, ros, "geometry_msgs/msg/WrenchStamped", "/impulse",
                         t, 3, None, RELIABLE_10, WrenchStamped)
     for i, m in enumerate(got[:3]):
         assert m.header.stamp.nanosec == i
         assert (m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) == (1.0, i + 0.25, -3.0)
 
 
-def test_diagnostics_rust_to_rclpy(probe, children, ros):
+def test_diagnostics_rust_to_rclpy(probe, stack, ros):
     t = ('{"header":{"stamp":{"sec":{i},"nanosec":0},"frame_id":""},"status":[{"level":1,'
          '"name":"sim","message":"ok {i}","hardware_id":"","values":[{"key":"ticks","value":"{i}"}]}]}')
-    got = rust_to_rclpy(probe, children, ros, "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics",
+    got = rust_to_rclpy(stack, ros, "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics",
                         t, 3, None, RELIABLE_10, DiagnosticArray)
     for i, m in enumerate(got[:3]):
         s = m.status[0]
@@ -249,15 +255,16 @@ def test_diagnostics_rust_to_rclpy(probe, children, ros):
         assert [(kv.key, kv.value) for kv in s.values] == [("ticks", str(i))]
 
 
-def test_active_controller_latched_late_joiner_rclpy(probe, children, ros):
+def test_active_controller_latched_late_joiner_rclpy(probe, stack, ros):
     """Rust publishes once (transient local); an rclpy subscriber that joins later still gets it."""
-    child = children.start(
-        [probe, "pub", "--type", "std_msgs/msg/String", "--topic", "/active_controller",
-         "--json", '{"data":"lqr"}', "--count", "1", "--wait-sub-s", "0", "--linger-s", "20"]
+    child = stack.start(
+        "probe", PROBE, "pub", "--type", "std_msgs/msg/String", "--topic", "/active_controller",
+        "--json", '{"data":"lqr"}', "--count", "1", "--wait-sub-s", "0", "--linger-s", "20",
+        separate_stderr=True,
     )
     child.wait_line("SENT 0", timeout=10)
     time.sleep(1.0)  # the subscriber below did not exist when the value was published
-    node = ros.node("py_late")
+    node = ros.add_node("py_late")
     got = []
     node.create_subscription(String, "/active_controller", got.append, LATCHED)
     assert ros.spin_until(lambda: got, timeout=10), "late joiner did not get the latched value"
@@ -267,34 +274,27 @@ def test_active_controller_latched_late_joiner_rclpy(probe, children, ros):
 # --- DDS: rclpy -> Rust -----------------------------------------------------------------------
 
 
-def rclpy_to_rust(probe, children, ros, msgtype, topic, pycls, msgs, pyqos, qos=None):
-    child = children.start(
-        [probe, "echo", "--type", msgtype, "--topic", topic, "--count", str(len(msgs)),
-         "--timeout-s", "20"] + (["--qos", qos] if qos else [])
+def rclpy_to_rust(stack, ros, msgtype, topic, pycls, msgs, pyqos, qos=None):
+    child = stack.start(
+        "probe", PROBE, "echo", "--type", msgtype, "--topic", topic, "--count", str(len(msgs)),
+        "--timeout-s", "20", *(["--qos", qos] if qos else []),
+        separate_stderr=True,
     )
     child.wait_line("READY", timeout=10)
-    node = ros.node("py_talker")
+    node = ros.add_node("py_talker")
     pub = node.create_publisher(pycls, topic, pyqos)
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout=10)
     ros.spin_for(0.3)
     for m in msgs:
         pub.publish(m)
         ros.spin_for(0.02)
-    received = []
-    deadline = time.monotonic() + 15
-    while len(received) < len(msgs) and time.monotonic() < deadline:
-        try:
-            line = child.lines.get(timeout=0.1)
-        except Exception:  # noqa: BLE001 - queue.Empty
-            ros.spin_for(0.01)
-            continue
-        if line.startswith("{"):
-            received.append(json.loads(line))
-    assert len(received) == len(msgs), f"{received} {child.stderr_lines[-5:]}"
+    wait_until(lambda: len(json_lines(child)) >= len(msgs), 15, interval=0.1)
+    received = json_lines(child)[: len(msgs)]
+    assert len(received) == len(msgs), f"{received} {child.stderr_lines()[-5:]}"
     return received
 
 
-def test_joint_command_rclpy_to_rust(probe, children, ros):
+def test_joint_command_rclpy_to_rust(probe, stack, ros):
     msgs = [
         JointState(
             header=Header(stamp=Time(sec=i, nanosec=66666667), frame_id="gains"),
@@ -302,12 +302,12 @@ def test_joint_command_rclpy_to_rust(probe, children, ros):
         )
         for i in range(4)
     ]
-    got = rclpy_to_rust(probe, children, ros, "sensor_msgs/msg/JointState", "/joint_command",
+    got = rclpy_to_rust(stack, ros, "sensor_msgs/msg/JointState", "/joint_command",
                         JointState, msgs, RELIABLE_10)
     assert got == [joint_state_json(m) for m in msgs]
 
 
-def test_impulse_rclpy_to_rust(probe, children, ros):
+def test_impulse_rclpy_to_rust(probe, stack, ros):
     msgs = [
         WrenchStamped(
             header=Header(stamp=Time(sec=3, nanosec=i), frame_id="world"),
@@ -315,12 +315,12 @@ def test_impulse_rclpy_to_rust(probe, children, ros):
         )
         for i in range(3)
     ]
-    got = rclpy_to_rust(probe, children, ros, "geometry_msgs/msg/WrenchStamped", "/impulse",
+    got = rclpy_to_rust(stack, ros, "geometry_msgs/msg/WrenchStamped", "/impulse",
                         WrenchStamped, msgs, RELIABLE_10)
     assert got == [wrench_stamped_json(m) for m in msgs]
 
 
-def test_diagnostics_rclpy_to_rust(probe, children, ros):
+def test_diagnostics_rclpy_to_rust(probe, stack, ros):
     m = DiagnosticArray(
         header=Header(stamp=Time(sec=9, nanosec=1)),
         status=[
@@ -329,40 +329,41 @@ def test_diagnostics_rclpy_to_rust(probe, children, ros):
             DiagnosticStatus(level=DiagnosticStatus.OK, name="b"),
         ],
     )
-    got = rclpy_to_rust(probe, children, ros, "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics",
+    got = rclpy_to_rust(stack, ros, "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics",
                         DiagnosticArray, [m], RELIABLE_10)
     assert got == [diag_json(m)]
     assert got[0]["status"][0]["level"] == 3
 
 
-def test_string_latched_rclpy_to_late_rust(probe, children, ros):
+def test_string_latched_rclpy_to_late_rust(probe, stack, ros):
     """rclpy publishes a transient-local String before the Rust subscriber exists; Rust still gets it."""
-    node = ros.node("py_latcher")
+    node = ros.add_node("py_latcher")
     pub = node.create_publisher(String, "/active_controller", LATCHED)
     pub.publish(String(data="open_loop"))
     ros.spin_for(0.5)
-    child = children.start(
-        [probe, "echo", "--type", "std_msgs/msg/String", "--topic", "/active_controller",
-         "--count", "1", "--timeout-s", "15"]
+    child = stack.start(
+        "probe", PROBE, "echo", "--type", "std_msgs/msg/String", "--topic", "/active_controller",
+        "--count", "1", "--timeout-s", "15",
+        separate_stderr=True,
     )
     deadline = time.monotonic() + 15
     line = None
     while time.monotonic() < deadline and line is None:
         ros.spin_for(0.05)
-        for candidate in list(child.all_lines):
+        for candidate in child.stdout_lines():
             if candidate.startswith("{"):
                 line = candidate
-    assert line is not None, child.stderr_lines[-5:]
+    assert line is not None, child.stderr_lines()[-5:]
     assert json.loads(line) == {"data": "open_loop"}
 
 
 # --- /clock drives an rclpy use_sim_time node -------------------------------------------------
 
 
-def test_clock_drives_use_sim_time_node(probe, children, ros):
+def test_clock_drives_use_sim_time_node(probe, stack, ros):
     rate = 50
     start_sec = 1000
-    node = ros.node(
+    node = ros.add_node(
         "py_sim_time",
         parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)],
     )
@@ -371,8 +372,8 @@ def test_clock_drives_use_sim_time_node(probe, children, ros):
     node.create_subscription(
         Clock, "/clock", seen.append, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
     )
-    children.start([probe, "clock", "--rate-hz", str(rate), "--start-sec", str(start_sec),
-                    "--duration-s", "8"])
+    stack.start("probe", PROBE, "clock", "--rate-hz", str(rate), "--start-sec", str(start_sec),
+                "--duration-s", "8", separate_stderr=True)
     assert ros.spin_until(lambda: len(seen) >= 20, timeout=10), f"only {len(seen)} /clock messages"
     now_ns = node.get_clock().now().nanoseconds
     last = seen[-1].clock
@@ -393,10 +394,10 @@ def test_clock_drives_use_sim_time_node(probe, children, ros):
 # --- std_srvs servers in Rust, called from rclpy ----------------------------------------------
 
 
-def test_trigger_and_set_bool_servers(probe, children, ros):
-    child = children.start([probe, "serve", "--duration-s", "30"])
+def test_trigger_and_set_bool_servers(probe, stack, ros):
+    child = stack.start("probe", PROBE, "serve", "--duration-s", "30", separate_stderr=True)
     child.wait_line("READY", timeout=10)
-    node = ros.node("py_client")
+    node = ros.add_node("py_client")
     trigger = node.create_client(Trigger, "/probe/trigger")
     set_bool = node.create_client(SetBool, "/probe/set_bool")
     assert ros.spin_until(lambda: trigger.service_is_ready() and set_bool.service_is_ready(), 10)

@@ -2,20 +2,17 @@
 
 rclpy publishes N messages on each default topic; the recorder is stopped with SIGINT (clean
 finish) or SIGKILL (then `record --recover`); counts and contents must equal what was published.
+The recorder runs as a child of the `stack` fixture; `ros` (conftest) is the rclpy side.
 """
 
 from __future__ import annotations
 
-import os
 import signal
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from msgs_probe_util import Children, RclpyEnv, bin_path, children, domain, ros  # noqa: E402,F401  (fixtures)
+from harness import binary
 
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -41,9 +38,7 @@ PYTYPES = {
 
 @pytest.fixture
 def recorder() -> Path:
-    return bin_path("record")
-
-
+    return binary("record")
 
 
 def state(i: int) -> JointState:
@@ -143,16 +138,16 @@ def the_mcap(bag: Path) -> Path:
     return files[0]
 
 
-def test_record_sigint_rosbags_and_mcap(recorder, children, ros, tmp_path):
+def test_record_sigint_rosbags_and_mcap(recorder, stack, ros, tmp_path):
     n = 25
-    node = ros.node("py_record_talker")
+    node = ros.add_node("py_record_talker")
     latched = node.create_publisher(String, "/active_controller", LATCHED)
     # Published before the recorder exists: transient local must still get it into the bag.
     latched.publish(String(data="open_loop"))
     ros.spin_for(0.2)
 
     bag = tmp_path / "run1"
-    rec = children.start([recorder, "-o", bag])
+    rec = stack.start("record", "record", "-o", bag, separate_stderr=True)
     rec.wait_line("RECORDING", timeout=15)
     # Fast DDS resends its transient-local history to a late RustDDS reader only at its next
     # heartbeat (3 s period; measured 3.1 s). The writer keeps only the last value (depth 1), so
@@ -167,7 +162,7 @@ def test_record_sigint_rosbags_and_mcap(recorder, children, ros, tmp_path):
     ros.spin_for(1.0)
 
     rec.signal(signal.SIGINT)
-    assert rec.wait(timeout=10) == 0, rec.stderr_lines[-10:]
+    assert rec.wait_exit(timeout=10) == 0, rec.stderr_lines()[-10:]
     rec.wait_line("RECORDED", timeout=2)
 
     # rosbags: metadata.yaml + MCAP, every message deserialised with the right type and count.
@@ -207,16 +202,16 @@ def test_record_sigint_rosbags_and_mcap(recorder, children, ros, tmp_path):
     assert meta["duration"]["nanoseconds"] > 0
 
 
-def test_record_sigkill_loses_at_most_last_chunk(recorder, children, ros, tmp_path):
+def test_record_sigkill_loses_at_most_last_chunk(recorder, stack, ros, tmp_path):
     n = 40
     bag = tmp_path / "killed"
-    rec = children.start([recorder, "-o", bag, "--flush-interval-ms", "200"])
+    rec = stack.start("record", "record", "-o", bag, "--flush-interval-ms", "200", separate_stderr=True)
     rec.wait_line("RECORDING", timeout=15)
-    node = ros.node("py_record_kill")
+    node = ros.add_node("py_record_kill")
     sent = publish_all(ros, n, make_publishers(node))
     ros.spin_for(1.0)  # > flush interval: everything received is on disk in closed chunks
     rec.signal(signal.SIGKILL)
-    rec.wait(timeout=5)
+    rec.wait_exit(timeout=5)
     path = the_mcap(bag)
 
     # The killed file has no summary/footer; the mcap package still streams every closed chunk.
@@ -230,11 +225,9 @@ def test_record_sigkill_loses_at_most_last_chunk(recorder, children, ros, tmp_pa
     assert (bag / "metadata.yaml").is_file()
 
     # rosbags needs the footer: after `record --recover` it reads everything.
-    import subprocess
-
-    out = subprocess.run([str(recorder), "--recover", str(bag)], capture_output=True, text=True,
-                         timeout=30, check=True)
-    assert "recovered" in out.stdout
+    out = stack.run("recover", "record", "--recover", bag, timeout=30)
+    assert out.returncode == 0, out.output()
+    assert "recovered" in out.stdout()
     got = read_with_rosbags(bag)
     assert {k: len(v) for k, v in got.items()} == {k: n for k in sent}
     _profile, per_topic, _ch, _s = read_with_mcap(path)
@@ -242,12 +235,13 @@ def test_record_sigkill_loses_at_most_last_chunk(recorder, children, ros, tmp_pa
         assert per_topic[topic] == msgs
 
 
-def test_record_max_duration_and_refuses_existing_bag(recorder, children, tmp_path):
+def test_record_max_duration_and_refuses_existing_bag(recorder, stack, tmp_path):
     bag = tmp_path / "short"
-    rec = children.start([recorder, "-o", bag, "--max-duration", "1", "/joint_states"])
+    rec = stack.start("record", "record", "-o", bag, "--max-duration", "1", "/joint_states",
+                      separate_stderr=True)
     rec.wait_line("RECORDING", timeout=15)
-    assert rec.wait(timeout=15) == 0
+    assert rec.wait_exit(timeout=15) == 0
     assert (bag / f"{bag.name}_0.mcap").is_file() and (bag / "metadata.yaml").is_file()
-    again = children.start([recorder, "-o", bag])
-    assert again.wait(timeout=15) != 0
-    assert any("already exists" in line for line in again.stderr_lines)
+    again = stack.start("record", "record", "-o", bag, separate_stderr=True)
+    assert again.wait_exit(timeout=15) != 0
+    assert any("already exists" in line for line in again.stderr_lines())

@@ -29,10 +29,11 @@ import math
 import os
 import shutil
 import subprocess
-import time
 from pathlib import Path
 
-from . import Proc, Stack, binary
+from .domains import free_domain, release_domain  # noqa: F401  (re-exported: tests take them from here)
+from .procs import Proc, binary, log_dir
+from .stack import Stack
 
 PREFIX = "rlns"
 _labs = itertools.count()
@@ -140,9 +141,7 @@ class Lab:
 
     def start(self, stack: Stack, host: str, name: str, exe: str, *args) -> Proc:
         """Start `exe` (a stack binary) inside `host`; `stack.close()` kills it."""
-        p = Proc(name, [*self.prefix(host), str(binary(exe)), *map(str, args)], stack.env(), stack.logdir)
-        stack.procs.append(p)
-        return p
+        return stack.spawn(name, [*self.prefix(host), binary(exe), *args])
 
     def ros(self, stack: Stack, host: str, name: str = "observer") -> "RemoteRos":
         """An rclpy node on `host`, on the stack's domain; closed by :meth:`close`."""
@@ -247,20 +246,17 @@ class RemoteRos:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (tests_dir, env.get("PYTHONPATH", "")) if p)
         env["ROS_DOMAIN_ID"] = str(domain)
-        logdir = Path(logdir or "/tmp/stack-logs")
-        logdir.mkdir(parents=True, exist_ok=True)
-        self.log_path = logdir / f"agent-{name}.log"
-        self._err = open(self.log_path, "w")
-        self.proc = subprocess.Popen(
+        # Requests on its stdin, replies on its stdout, its stderr in the log.
+        self.agent = Proc(
+            f"agent-{name}",
             ["ip", "netns", "exec", ns, sys.executable, "-m", "harness.netns", "agent", str(domain), name],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=self._err,
-            text=True,
-            env=env,
+            env,
+            Path(logdir) if logdir else log_dir(),
+            pipes=True,
             cwd=tests_dir,
-            start_new_session=True,
         )
+        self.proc = self.agent.proc
+        self.log_path = self.agent.log_path
         self._closed = False
 
     def _call(self, op: str, *args, timeout: float = 30.0):
@@ -314,12 +310,9 @@ class RemoteRos:
             self._call("close", timeout=5)
         except Exception:  # noqa: BLE001
             pass
-        try:
-            self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, 9)
-            self.proc.wait(timeout=5)
-        self._err.close()
+        # It exits after "close"; whatever is left of its group is killed.
+        self.agent.wait(5.0)
+        self.agent.close()
 
 
 def num(x: str) -> float:
@@ -338,7 +331,3 @@ if __name__ == "__main__":
     else:
         sys.exit("usage: python -m harness.netns agent DOMAIN NAME")
 
-
-# -- a ROS domain nobody on this host is using -----------------------------------
-
-from harness import free_domain, release_domain  # noqa: E402,F401  (they live in the harness)
