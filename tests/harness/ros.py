@@ -210,11 +210,16 @@ class Ros:
         return self._param_clients[node]
 
     def _await(self, future, timeout: float):
+        # Woken by the future's done callback (run by the spin thread), so a
+        # reply is seen as soon as it arrives; the poll is only a safety net.
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
         deadline = time.monotonic() + timeout
         while not future.done():
-            if time.monotonic() > deadline:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
                 raise TimeoutError("service call timed out")
-            time.sleep(0.01)
+            done.wait(min(remaining, 0.01))
         return future.result()
 
     def set_param(self, node: str, name: str, value, timeout: float = 10.0):
