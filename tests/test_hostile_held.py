@@ -1,11 +1,12 @@
 """What held under careless and hostile use, kept as tests.
 
 * 2,000 sequential parameter sets on a running sim are all answered, and none
-  of them costs the loop a stale or fallback tick.
+  of them costs the loop a stale or fallback tick (the stack under SCHED_FIFO
+  when allowed, so the shared machine's load is not counted against it).
 * Bad parameter values (−1, 0, 2^40, strings, NaN, an unknown fallback) are
   refused with a reason that names the parameter or its rule, and the value
   stays what it was.
-* A billion-laughs params file is refused at once: exit 2, one line.
+* A billion-laughs params file is refused: exit 2, one line (10 s hang guard).
 * A frozen (SIGSTOP'd) active controller is declared lost on its 3rd stale
   tick and ``--failover`` takes over at the next tick (the sim's
   ``--latency-log``: applied source per tick).
