@@ -181,6 +181,7 @@ def test_channels_schemas_and_rate(stack, ros):
         window = 4.0
         got, _ = collect(ws, subscribe(ws, channels), window)
     states, scenes = got["/joint_states"], got["/viz/scene"]
+    print(f"over {window} s: {len(states)} states, {len(scenes)} scenes (tick {RATE_HZ} Hz)")
     for name, msgs in (("states", states), ("scenes", scenes)):
         rate = len(msgs) / window
         assert 0.5 * RATE_HZ <= rate <= 1.5 * RATE_HZ, f"{name}: {rate:.1f} Hz vs tick {RATE_HZ} Hz"
@@ -224,6 +225,7 @@ def test_late_and_abrupt_clients_do_not_disturb_the_sim(stack, ros):
     churn = disturbance(diags) - base
     ticks = sim_counter(diags, "loop", "ticks") - ticks0
     stuck.socket.close()
+    print(f"ticks {ticks} in {window_s} s of churn; stale ticks + overruns: quiet {quiet}, churn {churn}")
     # Ticks go on at the rate, and the churn adds no stale ticks or overruns beyond what a quiet
     # window of the same length has (a 2-core machine shared with builds misses a few anyway).
     assert ticks >= 0.5 * RATE_HZ * window_s, ticks
