@@ -55,8 +55,9 @@ class Viz:
     def client(self, **kw):
         return connect(self.ws_url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=10, **kw)
 
-    def post(self, path: str, body: bytes) -> tuple[int, dict]:
-        req = urllib.request.Request(self.http_url.rstrip("/") + path, data=body, method="POST")
+    def post(self, path: str, body: bytes, headers=None) -> tuple[int, dict]:
+        headers = headers if headers is not None else {"Content-Type": "application/json"}
+        req = urllib.request.Request(self.http_url.rstrip("/") + path, data=body, method="POST", headers=headers)
         try:
             with urllib.request.urlopen(req, timeout=15) as r:
                 return r.status, json.loads(r.read())
@@ -259,6 +260,10 @@ def test_bad_client_input_is_refused_and_viz_keeps_serving(stack, ros):
     assert viz.post("/api/active_controller", b"garbage")[0] == 400
     assert viz.post("/api/active_controller", b'{"name": "a b; rm"}')[0] == 400
     assert viz.post("/api/active_controller", b"x" * 100_000)[0] in (400, 413)
+    # A cross-site POST (another page in the user's browser) and a non-JSON one are refused.
+    assert viz.post("/api/active_controller", b'{"name": "lqr"}',
+                    {"Content-Type": "application/json", "Origin": "http://evil.example"})[0] == 403
+    assert viz.post("/api/active_controller", b'{"name": "lqr"}', {"Content-Type": "text/plain"})[0] == 415
     status, answer = viz.post("/api/active_controller", b'{"name": "ghost"}')
     assert status == 200 and answer["successful"] is False and "ghost" in answer["reason"], answer
     next_diag(diags)

@@ -5,7 +5,7 @@
 //! | `GET /` | the page (`page/index.html`, embedded in the binary) |
 //! | `GET /app.js` | its script (`page/app.js`, embedded) |
 //! | `GET /config.json` | `{"ws_port", "allow_publish", "impulse_topic", "max_impulse_nm"}` |
-//! | `POST /api/active_controller` with `{"name": "gains"}` | the sim's answer `{"successful", "reason"}` (200), a refused name (400), no answer from the sim (504) |
+//! | `POST /api/active_controller` with `{"name": "gains"}` (`Content-Type: application/json`) | the sim's answer `{"successful", "reason"}` (200), a refused name (400), a non-JSON or cross-site POST (415, 403), no answer from the sim (504) |
 //!
 //! The Foxglove server owns its port and speaks only WebSocket, hence a second port. Requests are
 //! bounded (head 8 KiB, body 1 KiB, 5 s to send them, 32 connections at once); anything else gets
@@ -71,9 +71,11 @@ fn reason_phrase(status: u16) -> &'static str {
     match status {
         200 => "OK",
         400 => "Bad Request",
+        403 => "Forbidden",
         404 => "Not Found",
         405 => "Method Not Allowed",
         413 => "Payload Too Large",
+        415 => "Unsupported Media Type",
         503 => "Service Unavailable",
         504 => "Gateway Timeout",
         _ => "Error",
@@ -152,6 +154,34 @@ fn switch_controller(body: &[u8], requests: &smol::channel::Sender<Request>) -> 
     }
 }
 
+/// Whether a POST may act: its body must be declared JSON and, when the browser says where the
+/// page that sends it came from (`Origin`), that page must be viz's own. A JSON POST from another
+/// site needs a CORS preflight, which viz never grants, so no foreign web page can switch the
+/// controller through a visitor's browser.
+fn post_allowed(
+    content_type: Option<&str>,
+    origin: Option<&str>,
+    host: Option<&str>,
+) -> Result<(), Response> {
+    let is_json = content_type
+        .and_then(|c| c.split(';').next())
+        .is_some_and(|c| c.trim().eq_ignore_ascii_case("application/json"));
+    if !is_json {
+        return Err(Response::error(
+            415,
+            "POST bodies must be Content-Type: application/json",
+        ));
+    }
+    match (origin, host) {
+        (None, _) => Ok(()),
+        (Some(o), Some(h)) if o.strip_prefix("http://") == Some(h) => Ok(()),
+        (Some(o), _) => Err(Response::error(
+            403,
+            format!("cross-site POST from {o:?} refused"),
+        )),
+    }
+}
+
 /// Read one request (head and body, both bounded) and write its response.
 fn serve_connection(
     stream: TcpStream,
@@ -164,6 +194,7 @@ fn serve_connection(
     let mut request_line = String::new();
     reader.read_line(&mut request_line)?;
     let mut content_length = 0usize;
+    let (mut content_type, mut origin, mut host) = (None, None, None);
     loop {
         let mut line = String::new();
         if reader.read_line(&mut line)? == 0 {
@@ -177,6 +208,14 @@ fn serve_connection(
             break;
         }
         if let Some((k, v)) = line.split_once(':') {
+            let v_owned = || Some(v.trim().to_owned());
+            if k.eq_ignore_ascii_case("content-type") {
+                content_type = v_owned();
+            } else if k.eq_ignore_ascii_case("origin") {
+                origin = v_owned();
+            } else if k.eq_ignore_ascii_case("host") {
+                host = v_owned();
+            }
             if k.eq_ignore_ascii_case("content-length") {
                 match v.trim().parse() {
                     Ok(n) => content_length = n,
@@ -195,7 +234,13 @@ fn serve_connection(
     let mut body = vec![0u8; content_length];
     let mut reader = reader.into_inner();
     reader.read_exact(&mut body)?;
-    let response = route(method, path, &body, config, requests);
+    let response = match (
+        method,
+        post_allowed(content_type.as_deref(), origin.as_deref(), host.as_deref()),
+    ) {
+        ("POST", Err(refused)) => refused,
+        _ => route(method, path, &body, config, requests),
+    };
     if response.status >= 400 {
         warn!(%method, %path, status = response.status, "HTTP request refused: {}", String::from_utf8_lossy(&response.body));
     }
@@ -301,6 +346,30 @@ mod tests {
             );
         }
         assert!(rx.try_recv().is_err());
+    }
+
+    #[test]
+    fn posts_must_be_json_from_viz_own_page() {
+        let json = Some("application/json; charset=utf-8");
+        assert!(post_allowed(json, None, Some("127.0.0.1:8080")).is_ok());
+        assert!(post_allowed(json, Some("http://127.0.0.1:8080"), Some("127.0.0.1:8080")).is_ok());
+        assert_eq!(post_allowed(None, None, None).unwrap_err().status, 415);
+        assert_eq!(
+            post_allowed(Some("text/plain"), None, None)
+                .unwrap_err()
+                .status,
+            415
+        );
+        for origin in ["http://evil.example", "null", "http://127.0.0.1:9999"] {
+            let r = post_allowed(json, Some(origin), Some("127.0.0.1:8080")).unwrap_err();
+            assert_eq!(r.status, 403, "{origin}");
+        }
+        assert_eq!(
+            post_allowed(json, Some("http://x"), None)
+                .unwrap_err()
+                .status,
+            403
+        );
     }
 
     #[test]
