@@ -117,8 +117,9 @@ def subscribe(ws, channels: dict[str, dict], topics=TOPICS) -> dict[int, str]:
     return subs
 
 
-def collect(ws, subs: dict[int, str], seconds: float):
-    """(messages by topic, status messages) received within `seconds`."""
+def collect(ws, subs: dict[int, str], seconds: float, delays_ns: dict[str, list] | None = None):
+    """(messages by topic, status messages) received within `seconds`; with `delays_ns`, also
+    each frame's receive wall time minus its log time (the sim's publish time), by topic."""
     got: dict[str, list] = {t: [] for t in subs.values()}
     statuses = []
     end = time.monotonic() + seconds
@@ -129,8 +130,10 @@ def collect(ws, subs: dict[int, str], seconds: float):
             break
         if isinstance(m, bytes):
             assert m[0] == 1, "server binary op is message data"
-            (sub,) = struct.unpack_from("<I", m, 1)
+            (sub, log_time_ns) = struct.unpack_from("<IQ", m, 1)
             got[subs[sub]].append(json.loads(m[13:]))
+            if delays_ns is not None:
+                delays_ns.setdefault(subs[sub], []).append(time.time_ns() - log_time_ns)
         else:
             j = json.loads(m)
             if j["op"] == "status":
@@ -180,8 +183,14 @@ def test_channels_schemas_and_rate(stack, ros):
             schema = json.loads(c["schema"])
             assert schema["title"] == schema_name and schema["type"] == "object"
         window = 4.0
-        got, _ = collect(ws, subscribe(ws, channels), window)
+        delays: dict[str, list] = {}
+        got, _ = collect(ws, subscribe(ws, channels), window, delays)
     states, scenes = got["/joint_states"], got["/viz/scene"]
+    # Frames carry the sim's publish wall time as log time (not sim time, not viz's).
+    d = sorted(delays["/joint_states"])
+    assert all(-1e9 < x < 5e9 for x in d), (d[0], d[-1])
+    print(f"sim publish -> WebSocket frame: p50 {d[len(d) // 2] / 1e3:.0f} us, "
+          f"p99 {d[int(len(d) * 0.99)] / 1e3:.0f} us over {len(d)} states")
     print(f"over {window} s: {len(states)} states, {len(scenes)} scenes (tick {RATE_HZ} Hz)")
     for name, msgs in (("states", states), ("scenes", scenes)):
         rate = len(msgs) / window

@@ -27,6 +27,16 @@ use ros2_client::{
 };
 use tracing::{debug, info, warn};
 
+/// A sample with the wall time its writer published it (DDS source timestamp, ns since the Unix
+/// epoch; `None` when the writer sent none).
+#[derive(Debug, Clone)]
+pub struct Received {
+    /// What arrived.
+    pub event: Event,
+    /// When the writer published it.
+    pub published_ns: Option<u64>,
+}
+
 /// Something that arrived on one of the stack's topics.
 #[derive(Debug, Clone)]
 pub enum Event {
@@ -249,7 +259,7 @@ impl Dds {
     /// Run until `stop`: every reader's samples go to `on_event`, requests are served.
     pub fn run(
         self,
-        on_event: impl Fn(Event) + 'static,
+        on_event: impl Fn(Received) + 'static,
         requests: smol::channel::Receiver<Request>,
         stop: Arc<AtomicBool>,
     ) {
@@ -265,7 +275,13 @@ impl Dds {
                     let mut undecodable = 0u64;
                     while let Some(r) = stream.next().await {
                         match r {
-                            Ok((msg, _)) => on_event($variant(msg)),
+                            Ok((msg, info)) => on_event(Received {
+                                event: $variant(msg),
+                                published_ns: info
+                                    .source_timestamp()
+                                    .and_then(|t| u64::try_from(t.to_nanos()).ok())
+                                    .filter(|ns| *ns > 0),
+                            }),
                             Err(e) => {
                                 undecodable += 1;
                                 if undecodable <= 5 {

@@ -15,13 +15,14 @@ use std::sync::{
 
 use foxglove::{
     websocket::{Capability, Client, ClientChannel, ServerListener, Status},
-    ChannelBuilder, Context, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
+    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer,
+    WebSocketServerHandle,
 };
 use tracing::{info, warn};
 
 use crate::{
     channels::{self, ChannelSpec},
-    dds::{Event, Request},
+    dds::{Event, Received, Request},
     input,
     scene::{self, Geometry},
 };
@@ -94,26 +95,28 @@ impl Channels {
         })
     }
 
-    /// Put one DDS event on its channel(s); a state also redraws the scene.
-    pub fn publish(&self, event: &Event) {
-        match event {
+    /// Put one DDS sample on its channel(s); a state also redraws the scene. The frames' log time
+    /// is the writer's publish time (so a client sees the whole delay from the sim's publish),
+    /// the time of arrival when the writer gave none.
+    pub fn publish(&self, received: &Received) {
+        let meta = PartialMetadata {
+            log_time: received.published_ns,
+        };
+        match &received.event {
             Event::State(s) => {
-                self.states.log(&channels::to_json(s));
+                self.states.log_with_meta(&channels::to_json(s), meta);
                 let theta = s.position.first().copied().unwrap_or(f64::NAN);
                 let stamp_ns = s.header.stamp.to_nanos();
-                self.scene.log(&channels::to_json(&scene::scene_update(
-                    &self.geometry,
-                    theta,
-                    stamp_ns,
-                )));
+                let scene = scene::scene_update(&self.geometry, theta, stamp_ns);
+                self.scene.log_with_meta(&channels::to_json(&scene), meta);
             }
-            Event::Command(c) => self.commands.log(&channels::to_json(c)),
+            Event::Command(c) => self.commands.log_with_meta(&channels::to_json(c), meta),
             Event::Active(a) => {
                 let json = channels::to_json(a);
-                self.active.log(&json);
+                self.active.log_with_meta(&json, meta);
                 *self.last_active.lock().unwrap_or_else(|e| e.into_inner()) = Some(json);
             }
-            Event::Diagnostics(d) => self.diagnostics.log(&channels::to_json(d)),
+            Event::Diagnostics(d) => self.diagnostics.log_with_meta(&channels::to_json(d), meta),
         }
     }
 
