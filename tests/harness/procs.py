@@ -9,7 +9,8 @@
 * :class:`Proc`: the one wrapper for a child process. It runs in its own
   session, so its whole process group can be signalled and is always killed
   by :meth:`Proc.close`; its output goes to files (never to a pipe nobody
-  reads, which would fill up and block it).
+  reads, which would fill up and block it), and its stdin is /dev/null (or
+  a file with the text given as `input`), never the test's terminal.
 """
 
 from __future__ import annotations
@@ -76,9 +77,10 @@ class Proc:
 
     Output: stdout and stderr go to ``<logdir>/<name>.log``; with
     ``separate_stderr`` stderr goes to ``<name>.stderr.log`` instead (for
-    tests that tell the two apart). With ``pipes`` stdin and stdout are pipes
-    for the caller to talk to the child over (a request/reply agent), and
-    stderr goes to ``<name>.log``.
+    tests that tell the two apart). Input: /dev/null, or with `input` that
+    text (kept as ``<name>.stdin``). With ``pipes`` stdin and stdout are
+    pipes for the caller to talk to the child over (a request/reply agent),
+    and stderr goes to ``<name>.log``.
 
     Signals go to the whole process group. :meth:`close` stops the process
     (SIGINT, then SIGKILL) and then kills whatever is left of its group:
@@ -95,7 +97,10 @@ class Proc:
         separate_stderr: bool = False,
         pipes: bool = False,
         cwd: str | Path | None = None,
+        input: str | None = None,
     ):
+        if pipes and input is not None:
+            raise ValueError("Proc: `input` is for a child without pipes")
         self.name = name
         self.args = [str(a) for a in args]
         logdir = Path(logdir)
@@ -103,19 +108,28 @@ class Proc:
         self.log_path = logdir / f"{name}.log"
         self.err_path = logdir / f"{name}.stderr.log" if separate_stderr and not pipes else None
         self._cursor = 0
+        self._closed = False
+        self._close_rc: int | None = None
+        inp = None
+        if input is not None:
+            in_path = logdir / f"{name}.stdin"
+            in_path.write_text(input)
+            inp = open(in_path)
         out = open(self.log_path, "w")
         err = open(self.err_path, "w") if self.err_path else None
         try:
             if pipes:
                 streams = dict(stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=out, text=True)
             else:
-                streams = dict(stdout=out, stderr=err or subprocess.STDOUT)
+                streams = dict(stdin=inp or subprocess.DEVNULL, stdout=out, stderr=err or subprocess.STDOUT)
             self.proc = subprocess.Popen(self.args, env=env, cwd=cwd, start_new_session=True, **streams)
         finally:
             # The child has its own copies of the descriptors.
             out.close()
             if err:
                 err.close()
+            if inp:
+                inp.close()
         self._pipes = pipes
 
     # -- state ------------------------------------------------------------------
@@ -171,7 +185,12 @@ class Proc:
         self.wait(5.0)
 
     def close(self, timeout: float = 2.0) -> int | None:
-        """:meth:`stop`, then SIGKILL to what is left of the process group."""
+        """:meth:`stop`, then SIGKILL to what is left of the process group.
+        Only the first call acts (later ones return its exit code): once the
+        group is empty its id may be reused by an unrelated process."""
+        if self._closed:
+            return self._close_rc
+        self._closed = True
         rc = self.stop(timeout)
         self._killpg(signal.SIGKILL)
         if self._pipes:
@@ -180,6 +199,7 @@ class Proc:
                     f.close()
                 except OSError:
                     pass
+        self._close_rc = rc
         return rc
 
     # -- output ---------------------------------------------------------------
@@ -200,6 +220,17 @@ class Proc:
             return self.log_path.read_text(errors="replace")
         except OSError:
             return ""
+
+    def completed(self) -> subprocess.CompletedProcess:
+        """Its exit code and output as ``subprocess.run`` reports them
+        (``stderr`` is None when it is not separate: it is in ``stdout``)."""
+        stderr = None
+        if self.err_path is not None:
+            try:
+                stderr = self.err_path.read_text(errors="replace")
+            except OSError:
+                stderr = ""
+        return subprocess.CompletedProcess(self.args, self.returncode, self.stdout(), stderr)
 
     def stdout_lines(self) -> list[str]:
         """Its complete stdout lines so far (with stderr too unless it is

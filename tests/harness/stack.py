@@ -54,14 +54,28 @@ class Stack:
         """Start workspace binary `exe` with `args` (skips the test if it is not built)."""
         return self.spawn(name, [binary(exe), *args], env=env, separate_stderr=separate_stderr)
 
-    def run(self, name: str, exe: str, *args, timeout: float = 30.0, env: dict[str, str] | None = None) -> Proc:
-        """Run workspace binary `exe` to completion (stderr kept separate) and
-        return the finished :class:`Proc`; TimeoutError (after killing it) if
-        it is still running after `timeout` s."""
-        p = self.start(name, exe, *args, env=env, separate_stderr=True)
-        if p.wait(timeout) is None:
-            p.close()
-            raise TimeoutError(f"{name}: {' '.join(p.args)} still ran after {timeout} s:\n{p.output()[-2000:]}")
+    def run(
+        self,
+        name: str,
+        exe: str,
+        *args,
+        timeout: float = 30.0,
+        env: dict[str, str] | None = None,
+        input: str | None = None,
+        grace: float = 2.0,
+    ) -> Proc:
+        """Run workspace binary `exe` to completion (stderr kept separate, stdin
+        the text `input` or /dev/null) and return the finished :class:`Proc`
+        (:meth:`Proc.completed` gives it as ``subprocess.run`` would). If it
+        still runs after `timeout` s it is stopped (SIGINT, `grace` s to clean
+        up, then SIGKILL) and TimeoutError raised with its output."""
+        p = self.spawn(name, [binary(exe), *args], env=env, separate_stderr=True, input=input)
+        finished = p.wait(timeout) is not None
+        # Whatever it left in its process group is killed at once, not at the
+        # stack's close, when the group's id may belong to another process.
+        p.close(timeout=grace)
+        if not finished:
+            raise TimeoutError(f"{name}: {' '.join(p.args)} still ran after {timeout} s:\n{p.output()[-3000:]}")
         return p
 
     def sim(self, *args, name: str = "sim") -> Proc:
