@@ -2,15 +2,17 @@
 
 * :mod:`.domains` -- :func:`domain_id` / :func:`free_domain` give every test
   its own ``ROS_DOMAIN_ID`` (locked against other users on this host);
-  :func:`release_domain` gives it back.
+  :func:`release_domain` gives it back; :func:`dds_ports` are its RTPS ports.
 * :mod:`.procs` -- :func:`bin_dir` / :func:`binary` find the workspace
   binaries (``STACK_BIN_DIR``; a missing one skips the test, or fails it with
   ``STACK_REQUIRE_BINS``), :func:`log_dir` is where logs go
   (``STACK_LOG_DIR``), :class:`Proc` is the child-process wrapper (own
-  session, output to files, process group killed on close).
+  session, output to files, process group killed on close;
+  :meth:`Proc.completed` reports a finished one as ``subprocess.run`` does).
 * :mod:`.stack` -- :class:`Stack` starts ``sim_node`` / ``controller_node`` /
-  ``record`` / any binary as children on one domain and kills them all on
-  ``close()`` (pytest fixtures call it on teardown, also after a failure).
+  ``record`` / any binary as children on one domain (``Stack.run`` runs one
+  to completion) and kills them all on ``close()`` (pytest fixtures call it
+  on teardown, also after a failure).
 * :mod:`.ros` -- :class:`Ros` is a real rclpy node in a private ``Context`` on
   that domain, spun on a background thread: it records topics, publishes
   impulses and commands, and calls the parameter and std_srvs services -- the
@@ -24,7 +26,7 @@
 
 from __future__ import annotations
 
-from .domains import domain_id, free_domain, release_domain
+from .domains import dds_ports, domain_id, free_domain, release_domain
 from .messages import diag_status, diag_values, level, stamp_s
 from .procs import REPO, Proc, bin_dir, binary, log_dir, missing_binary
 from .ros import TOPIC_TYPES, Recorder, Ros, Sample, msg_type
@@ -41,6 +43,7 @@ __all__ = [
     "Stack",
     "bin_dir",
     "binary",
+    "dds_ports",
     "diag_status",
     "diag_values",
     "domain_id",

@@ -18,10 +18,21 @@ LOCK_DIR = Path("/tmp/stack-domains")
 _DOMAIN_LOCKS: dict[int, object] = {}
 
 
+def dds_ports(domain: int, participants: int = 12) -> list[int]:
+    """RTPS well-known ports (PB 7400, DG 250, PG 2, d0 0, d1 10, d2 1, d3 11):
+    discovery and user multicast, then discovery and user unicast for
+    participant ids 0..participants-1."""
+    base = 7400 + 250 * domain
+    ports = [base, base + 1]
+    for pid in range(participants):
+        ports += [base + 10 + 2 * pid, base + 11 + 2 * pid]
+    return ports
+
+
 def free_domain(lo: int = 1, hi: int = 101, attempts: int = 200) -> int:
     """A ROS_DOMAIN_ID in [lo, hi] whose RTPS ports nobody on this host holds
-    right now (discovery multicast 7400+250·d and participant 0's unicast
-    7410+250·d, probed by binding them without SO_REUSEADDR), also locked
+    right now (the multicast ports and participant 0's unicast ports of
+    :func:`dds_ports`, probed by binding them without SO_REUSEADDR), also locked
     against other users of this function (flock on /tmp/stack-domains/<d>)
     until the process exits or :func:`release_domain`. Other test sessions on
     a shared machine pick domains without looking; this keeps our tests out
@@ -43,7 +54,7 @@ def free_domain(lo: int = 1, hi: int = 101, attempts: int = 200) -> int:
             f.close()
             continue
         busy = False
-        for port in (7400 + 250 * d, 7410 + 250 * d, 7411 + 250 * d):
+        for port in dds_ports(d, participants=1):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             try:
                 s.bind(("0.0.0.0", port))

@@ -23,6 +23,8 @@ import socket
 import struct
 from typing import Iterator
 
+from .domains import dds_ports  # noqa: F401  (the ports to spray: re-exported for the fuzz tests)
+
 NAN = float("nan")
 INF = float("inf")
 MAX_TORQUE = 1000.0  # sim_node's default --max-torque-nm / --max-velocity-rad-s
@@ -215,18 +217,7 @@ def malformed_states(rng: random.Random, n: int, joint: str) -> Iterator[object]
         yield m
 
 
-# -- raw UDP ---------------------------------------------------------------------
-
-
-def dds_ports(domain: int, participants: int = 12) -> list[int]:
-    """RTPS well-known ports (PB 7400, DG 250, PG 2, d0 0, d1 10, d2 1, d3 11):
-    discovery and user multicast, then discovery and user unicast for
-    participant ids 0..participants-1."""
-    base = 7400 + 250 * domain
-    ports = [base, base + 1]
-    for pid in range(participants):
-        ports += [base + 10 + 2 * pid, base + 11 + 2 * pid]
-    return ports
+# -- raw UDP (at the ports of domains.dds_ports) -----------------------------------
 
 
 def garbage_datagram(rng: random.Random) -> bytes:
@@ -286,4 +277,5 @@ def vm_rss_kb(pid: int) -> int:
 
 
 def finite(xs) -> bool:
-    return all(math.isfinite(x) for x in xs)
+    """Every value finite (floats, or their repr strings as the netns agent sends them)."""
+    return all(math.isfinite(float(x)) for x in xs)

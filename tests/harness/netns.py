@@ -25,13 +25,12 @@ its stdin/stdout, so a test can observe and drive the stack *from another host*.
 from __future__ import annotations
 
 import itertools
-import math
 import os
 import shutil
 import subprocess
 from pathlib import Path
 
-from .domains import free_domain, release_domain  # noqa: F401  (re-exported: tests take them from here)
+from .fuzzwire import finite  # noqa: F401  (re-exported: agent samples are repr strings)
 from .procs import Proc, binary, log_dir
 from .stack import Stack
 
@@ -317,10 +316,6 @@ class RemoteRos:
 
 def num(x: str) -> float:
     return float(x)
-
-
-def finite(xs) -> bool:
-    return all(math.isfinite(float(x)) for x in xs)
 
 
 if __name__ == "__main__":
