@@ -4,36 +4,19 @@ benchmarks print numbers, tests do not time things).
 * ``bench --quick`` completes (about a minute) and writes the keys issue 7 asks for;
 * SIGINT stops it quickly, and none of its child processes survive.
 
-The binaries are looked up in ``$STACK_BIN_DIR`` (default ``<repo>/target/release``); if
-``bench`` is missing the tests are skipped, unless ``STACK_REQUIRE_BINS`` is set. The rclpy
+The binaries are the harness's (``harness.binary``: ``$STACK_BIN_DIR``, default
+``<repo>/target/release``); if ``bench`` is missing the tests are skipped, unless
+``STACK_REQUIRE_BINS`` is set. bench runs as a child of the test's harness ``Stack``; the rclpy
 controller runs on this interpreter (``sys.executable``), which has rclpy.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
-
-import pytest
-
-from harness import bin_dir
-
-BENCH = bin_dir() / "bench"
-
-
-@pytest.fixture
-def bench(require_bins):
-    if not BENCH.is_file():
-        msg = f"{BENCH} is not built (cargo build --release --workspace)"
-        if os.environ.get("STACK_REQUIRE_BINS"):
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return BENCH
 
 
 def _children_with(log_dir: str) -> list[str]:
@@ -57,27 +40,12 @@ def _children_with(log_dir: str) -> list[str]:
     return found
 
 
-def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            out, err = p.communicate()
-        pytest.fail(f"bench did not finish within {timeout} s\n{err[-3000:]}")
-    return subprocess.CompletedProcess(args, p.returncode, out, err)
-
-
-def test_quick_run_writes_valid_json(bench, tmp_path):
+def test_quick_run_writes_valid_json(require_bins, stack, tmp_path):
     out = tmp_path / "results.json"
     logs = tmp_path / "logs"
-    p = _run([str(bench), "--quick", "--out", str(out), "--no-readme",
-              "--python", sys.executable, "--log-dir", str(logs)], timeout=150)
+    # On a timeout bench gets 15 s after SIGINT to stop the children it started.
+    p = stack.run("bench", "bench", "--quick", "--out", out, "--no-readme",
+                  "--python", sys.executable, "--log-dir", logs, timeout=150, grace=15).completed()
     assert p.returncode == 0, f"rc {p.returncode}\nstderr:\n{p.stderr[-4000:]}"
     r = json.loads(out.read_text())
     assert r["quick"] is True and r["errors"] == []
@@ -106,27 +74,20 @@ def test_quick_run_writes_valid_json(bench, tmp_path):
     assert not _children_with(str(logs)), "children left running"
 
 
-def test_sigint_stops_bench_and_its_children(bench, tmp_path):
+def test_sigint_stops_bench_and_its_children(require_bins, stack, tmp_path):
     logs = tmp_path / "logs"
-    p = subprocess.Popen(
-        [str(bench), "--only", "1k", "--no-rclpy", "--segment-s", "30", "--out",
-         str(tmp_path / "r.json"), "--no-readme", "--log-dir", str(logs)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not any(
-                "sim_node" in c for c in _children_with(str(logs))):
-            time.sleep(0.1)
-        assert any("sim_node" in c for c in _children_with(str(logs))), "sim never started"
-        os.killpg(p.pid, signal.SIGINT)
-        rc = p.wait(timeout=15)
-        assert rc == 130, p.stderr.read()
-        deadline = time.monotonic() + 5
-        while _children_with(str(logs)) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not _children_with(str(logs)), _children_with(str(logs))
-        assert not (tmp_path / "r.json").exists()
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    p = stack.start("bench", "bench", "--only", "1k", "--no-rclpy", "--segment-s", "30", "--out",
+                    tmp_path / "r.json", "--no-readme", "--log-dir", logs, separate_stderr=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not any(
+            "sim_node" in c for c in _children_with(str(logs))):
+        time.sleep(0.1)
+    assert any("sim_node" in c for c in _children_with(str(logs))), "sim never started"
+    p.signal(signal.SIGINT)
+    rc = p.wait(15)
+    assert rc == 130, p.output()
+    deadline = time.monotonic() + 5
+    while _children_with(str(logs)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _children_with(str(logs)), _children_with(str(logs))
+    assert not (tmp_path / "r.json").exists()

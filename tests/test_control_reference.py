@@ -10,45 +10,35 @@ K and S must match ``control.dlqr`` to 1e-9 relative on a spread of systems (ran
 2-4 state, 1-2 input systems from a fixed seed, plus the ankle / falling body at several periods,
 with and without a cross term N); ZOH must match ``scipy.signal.cont2discrete(method="zoh")``.
 
-This file builds nothing. The binary is looked up in ``$STACK_BIN_DIR`` (default
-``<repo>/target/release``); if it is missing the tests are skipped, unless ``STACK_REQUIRE_BINS``
-is set (as in CI), in which case they fail.
+This file builds nothing. The binary is the harness's (``harness.binary``: ``$STACK_BIN_DIR``,
+default ``<repo>/target/release``); if it is missing the tests are skipped, unless
+``STACK_REQUIRE_BINS`` is set (as in CI), in which case they fail.
 """
 
 import json
-import os
-import subprocess
-from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-REPO = Path(__file__).resolve().parents[1]
-BIN_DIR = Path(os.environ.get("STACK_BIN_DIR", REPO / "target" / "release"))
-THEORY = BIN_DIR / ("theory.exe" if os.name == "nt" else "theory")
+from harness import Stack, binary
+
 RTOL = 1e-9
 H30 = 1.0 / 30.0
 
 
 @pytest.fixture(scope="module")
 def theory():
-    if not THEORY.is_file():
-        msg = (
-            f"theory binary not found at {THEORY}; build it with "
-            "`cargo build --release -p control` (or set STACK_BIN_DIR)"
-        )
-        if os.environ.get("STACK_REQUIRE_BINS"):
-            pytest.fail(msg + " [STACK_REQUIRE_BINS is set]")
-        pytest.skip(msg)
-    return str(THEORY)
+    """The harness stack the `theory` runs of this module are children of."""
+    binary("theory")  # skips (or fails) the module here when it is not built
+    s = Stack()
+    yield s
+    s.close()
 
 
 def run(theory, *args, stdin=None, expect_rc=0):
-    p = subprocess.run(
-        [theory, *args], input=stdin, capture_output=True, text=True, timeout=60
-    )
+    p = theory.run("theory", "theory", *args, input=stdin, timeout=60).completed()
     assert p.returncode == expect_rc, (
         f"theory {' '.join(args)} -> rc {p.returncode}\nstdout: {p.stdout}\nstderr: {p.stderr}"
     )

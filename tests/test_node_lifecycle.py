@@ -4,11 +4,10 @@ services under full-speed lockstep, and a real run recorded and plotted."""
 from __future__ import annotations
 
 import signal
-import subprocess
 import time
 from pathlib import Path
 
-from harness import binary, wait_until
+from harness import wait_until
 
 
 def test_sigint_and_sigterm_stop_every_node_within_a_second_with_exit_0(stack, ros):
@@ -43,7 +42,7 @@ def test_params_file_is_read_and_served(stack, ros, tmp_path):
     assert all(b - a == 20_000_000 for a, b in zip(ns, ns[1:])), ns  # 50 Hz grid
 
 
-def test_bad_config_exits_2_with_one_line(tmp_path):
+def test_bad_config_exits_2_with_one_line(stack, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("sim: [oops\n")
     cases = [
@@ -52,7 +51,7 @@ def test_bad_config_exits_2_with_one_line(tmp_path):
         (["controller_node", "--law", "pid"], "pid"),
     ]
     for args, needle in cases:
-        r = subprocess.run([str(binary(args[0])), *args[1:]], capture_output=True, text=True, timeout=20)
+        r = stack.run(args[0], args[0], *args[1:], timeout=20).completed()
         assert r.returncode == 2, (args, r.returncode, r.stderr)
         lines = [l for l in r.stderr.splitlines() if l.strip()]
         assert len(lines) == 1 and needle in lines[0], (args, r.stderr)
@@ -105,7 +104,7 @@ def test_a_real_lockstep_run_recorded_reads_back_and_plots(stack, ros, tmp_path)
     assert counts["/active_controller"] >= 1
     assert max(abs(t) for t in thetas) > 1e-4, "the scheduled impulse is in the bag"
     png = tmp_path / "run.png"
-    r = subprocess.run([str(binary("plot")), str(bag), "--out", str(png)], capture_output=True, text=True, timeout=60)
+    r = stack.run("plot", "plot", bag, "--out", png, timeout=60).completed()
     assert r.returncode == 0, r.stderr
     assert png.stat().st_size > 10_000
     assert "gains" in r.stdout and "peak" in r.stdout, r.stdout

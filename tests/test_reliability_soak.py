@@ -16,20 +16,16 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import time
-from pathlib import Path
 
 import pytest
 
-from harness import Stack, diag_values, wait_until
+from harness import diag_values, log_dir, wait_until
 from harness.fuzzwire import vm_rss_kb
 
 
 def long_enabled(config) -> bool:
     return os.environ.get("STACK_LONG_TESTS") == "1" or "soak" in (config.option.markexpr or "")
-
-
 
 
 def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) -> dict:
@@ -119,7 +115,7 @@ def run_soak(stack, ros, rate_hz: float, seconds: float, switch_every: float) ->
         "sim_exit_code": rc,
     }
     print("SOAK", json.dumps(report))
-    logdir = Path(os.environ.get("STACK_LOG_DIR", "/tmp/stack-logs"))
+    logdir = log_dir()
     logdir.mkdir(parents=True, exist_ok=True)
     (logdir / f"soak-{int(rate_hz)}hz-{int(seconds)}s.json").write_text(json.dumps(report, indent=2))
     return report
