@@ -19,8 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from harness import Stack, binary, diag_status, diag_values, stamp_s, wait_until
-from harness.netns import free_domain, release_domain
+from harness import Stack, diag_status, diag_values, stamp_s, wait_until
 from harness import fuzzwire as fw
 
 SEED = int(os.environ.get("STACK_FUZZ_SEED", "0")) or random.randrange(1, 2**31)
@@ -28,20 +27,6 @@ N_COMMANDS = 8400  # 1200 of each of the 7 command reasons
 N_IMPULSES = 3600
 N_STATES = 2000
 N_DATAGRAMS = 3000
-
-
-@pytest.fixture
-def stack(request, require_bins):
-    """The conftest's `stack`, on a domain no other session on this host is
-    using right now (shared CI boxes run other stacks concurrently)."""
-    d = free_domain()
-    s = Stack(domain=d)
-    yield s
-    s.close()
-    release_domain(d)
-    rep = getattr(request.node, "rep_call", None)
-    if rep is not None and rep.failed:
-        print(f"\n--- logs of the stack (ROS_DOMAIN_ID={s.domain}) ---\n{s.logs()}")
 
 
 @pytest.fixture(autouse=True)
@@ -306,9 +291,11 @@ def test_source_registry_cannot_be_filled_by_fake_frame_ids(stack, ros_factory):
 
 
 def run_bin(exe: str, *args, timeout: float = 20.0) -> subprocess.CompletedProcess:
-    env = dict(os.environ, ROS_DOMAIN_ID="0", RUST_LOG="info")
-    return subprocess.run([str(binary(exe)), *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          env=env, stdin=subprocess.DEVNULL)
+    s = Stack()  # a domain of its own: a run that gets past its checks is on DDS
+    try:
+        return s.run(exe, exe, *args, timeout=timeout, env={"RUST_LOG": "info"}).completed()
+    finally:
+        s.close()
 
 
 def _params(tmp_path: Path, text: str) -> Path:

@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import math
 import signal
-import subprocess
 import threading
 import time
 
 import pytest
 
-from harness import Stack, bin_dir, diag_status, diag_values, stamp_s, wait_until
+from harness import Stack, binary, diag_status, diag_values, stamp_s, wait_until
 from harness.fuzzwire import gain_from_log, law_matches
 
 RATE = 30.0
@@ -254,9 +253,7 @@ def test_controller_killed_during_a_switch_leaves_exactly_one_in_charge(stack, r
 
 
 def test_recorder_killed_mid_run_bag_is_readable(stack, ros, tmp_path):
-    recorder = bin_dir() / "record"
-    if not recorder.is_file():
-        pytest.skip(f"{recorder} is not built")
+    binary("record")  # skips (or fails) before the loop starts when it is not built
     mcap_reader = pytest.importorskip("mcap.reader")
     from rosbags.highlevel import AnyReader
 
@@ -282,7 +279,7 @@ def test_recorder_killed_mid_run_bag_is_readable(stack, ros, tmp_path):
     # placeholder patched on close, so the unfinished file may stop a plain
     # MCAP stream reader at the first open chunk; `--recover` is the contract.)
     # After `record --recover` rosbag2 tooling (rosbags) reads it all.
-    out = subprocess.run([str(recorder), "--recover", str(bag)], capture_output=True, text=True, timeout=60)
+    out = stack.run("recover", "record", "--recover", bag, timeout=60).completed()
     assert out.returncode == 0, out.stderr
     counts: dict[str, int] = {}
     with AnyReader([bag]) as reader:
