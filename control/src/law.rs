@@ -377,7 +377,6 @@ pub struct StateFeedback {
     params: LawParams,
     k: [f64; 2],
     poles: Vec<(f64, f64)>,
-    active: bool,
 }
 
 impl StateFeedback {
@@ -387,13 +386,7 @@ impl StateFeedback {
             params: LawParams::default(),
             k: [0.0, 0.0],
             poles: Vec::new(),
-            active: false,
         }
-    }
-
-    /// Whether the law is currently active.
-    pub fn is_active(&self) -> bool {
-        self.active
     }
 }
 
@@ -421,9 +414,8 @@ impl Controller for StateFeedback {
         Ok(())
     }
 
-    fn activate(&mut self, _state: &State) {
-        self.active = true;
-    }
+    /// Stateless: nothing to prepare, so the first command is already bumpless.
+    fn activate(&mut self, _state: &State) {}
 
     #[inline]
     fn update(&mut self, state: &State) -> Result<Command, ControlError> {
@@ -439,9 +431,7 @@ impl Controller for StateFeedback {
         Ok(Command::Torque { torque_nm: u })
     }
 
-    fn deactivate(&mut self) {
-        self.active = false;
-    }
+    fn deactivate(&mut self) {}
 
     fn gain(&self) -> Option<[f64; 2]> {
         Some(self.k)

@@ -16,4 +16,4 @@ pub mod theory;
 
 pub use law::{build, Command, ControlError, Controller, Law, LawParams, State};
 pub use lqr::{dlqr, Lqr, LqrError};
-pub use model::{zoh, Plant};
+pub use model::{zoh, Plant, ScenarioKind, UnknownScenario};

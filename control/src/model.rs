@@ -51,6 +51,53 @@ pub enum ModelError {
     Expm(#[from] ExpmError),
 }
 
+/// Which of the paper's two experiments: the names used by every command line (`--scenario`),
+/// params file and parameter (`scenario`) of the stack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum ScenarioKind {
+    /// The inverted pendulum on an actuated ankle.
+    Ankle,
+    /// The free-falling body with an actuated hip.
+    FallingBody,
+}
+
+impl ScenarioKind {
+    /// Both kinds, in the order the help texts list them.
+    pub const ALL: [ScenarioKind; 2] = [ScenarioKind::Ankle, ScenarioKind::FallingBody];
+
+    /// The name on the command line and in parameters: `ankle` or `falling_body`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScenarioKind::Ankle => "ankle",
+            ScenarioKind::FallingBody => "falling_body",
+        }
+    }
+}
+
+impl std::fmt::Display for ScenarioKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A scenario name that is neither `ankle` nor `falling_body`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown scenario '{0}' (ankle | falling_body)")]
+pub struct UnknownScenario(pub String);
+
+impl std::str::FromStr for ScenarioKind {
+    type Err = UnknownScenario;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ScenarioKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownScenario(s.to_owned()))
+    }
+}
+
 fn default_mass() -> f64 {
     1.0
 }
@@ -149,12 +196,25 @@ impl Plant {
         }
     }
 
+    /// The scenario this plant models.
+    pub fn kind(&self) -> ScenarioKind {
+        match self {
+            Plant::Ankle { .. } => ScenarioKind::Ankle,
+            Plant::FallingBody { .. } => ScenarioKind::FallingBody,
+        }
+    }
+
+    /// The default plant of a scenario: the physical ankle, or `b = 1` for the falling body.
+    pub fn default_for(kind: ScenarioKind) -> Self {
+        match kind {
+            ScenarioKind::Ankle => Plant::ankle_physical(),
+            ScenarioKind::FallingBody => Plant::FallingBody { b: default_b() },
+        }
+    }
+
     /// Scenario name: `"ankle"` or `"falling_body"`.
     pub fn name(&self) -> &'static str {
-        match self {
-            Plant::Ankle { .. } => "ankle",
-            Plant::FallingBody { .. } => "falling_body",
-        }
+        self.kind().name()
     }
 
     /// Check that every parameter is finite and physically meaningful.
@@ -363,6 +423,20 @@ mod tests {
             zoh(&a, &DMatrix::zeros(3, 1), 0.1),
             Err(ModelError::Dimension(_))
         ));
+    }
+
+    #[test]
+    fn scenario_kind_names_round_trip() {
+        for k in ScenarioKind::ALL {
+            assert_eq!(k.to_string().parse::<ScenarioKind>().unwrap(), k);
+            assert_eq!(Plant::default_for(k).kind(), k);
+            let json = serde_json::to_string(&k).unwrap();
+            assert_eq!(json, format!("\"{k}\""));
+            use clap::ValueEnum;
+            assert_eq!(ScenarioKind::from_str(k.name(), false).unwrap(), k);
+        }
+        let e = "hip".parse::<ScenarioKind>().unwrap_err();
+        assert!(e.to_string().contains("'hip'"), "{e}");
     }
 
     #[test]

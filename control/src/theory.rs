@@ -362,7 +362,7 @@ mod tests {
         );
         assert!(!p1.stable);
         assert_eq!(p1.poles.len(), 3);
-        // Issue 4's rounded figures.
+        // The rounded figures the README quotes.
         assert!((p0.spectral_radius - 0.586).abs() < 5e-4);
         assert!((p1.spectral_radius - 1.10).abs() < 5e-3);
         // Normalised ankle.

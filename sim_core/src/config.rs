@@ -2,6 +2,7 @@
 //! setup, and their validation (every error names the offending field by its path, e.g.
 //! `ankle.common.control_period_s`).
 
+use control::ScenarioKind;
 use serde::{Deserialize, Serialize};
 
 use crate::SimError;
@@ -240,6 +241,22 @@ impl Default for ScenarioConfig {
 }
 
 impl ScenarioConfig {
+    /// The paper's setup of `kind` (each scenario's defaults).
+    pub fn default_for(kind: ScenarioKind) -> Self {
+        match kind {
+            ScenarioKind::Ankle => ScenarioConfig::Ankle(AnkleConfig::default()),
+            ScenarioKind::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
+        }
+    }
+
+    /// Which scenario this configures.
+    pub fn kind(&self) -> ScenarioKind {
+        match self {
+            ScenarioConfig::Ankle(_) => ScenarioKind::Ankle,
+            ScenarioConfig::FallingBody(_) => ScenarioKind::FallingBody,
+        }
+    }
+
     /// The shared parameters.
     pub fn common(&self) -> &CommonConfig {
         match self {

@@ -23,9 +23,11 @@ pub use config::{
     AnkleConfig, AnkleJoint, CommonConfig, ContactConfig, FallingBodyConfig, ScenarioConfig,
     Spring, Stepper,
 };
+/// The ideal linear model of a scenario ([`Scenario::plant`]) and the scenario names: the
+/// control crate's types, so that a controller is designed for exactly what the sim reports.
+pub use control::{Plant, ScenarioKind};
 pub use scenario::{
-    Actuation, BodyPose, Plant, Scenario, TickInput, TickOutput, MAX_ABS_TORQUE_NM,
-    MAX_ABS_VELOCITY_RAD_S,
+    Actuation, BodyPose, Scenario, TickInput, TickOutput, MAX_ABS_TORQUE_NM, MAX_ABS_VELOCITY_RAD_S,
 };
 
 /// Errors of this crate.

@@ -8,6 +8,7 @@
 
 use std::f64::consts::PI;
 
+use control::{Command, Plant};
 use ode::{AMotorJoint, Axis, BodyId, HingeJoint, JointParam, Mass, Surface, World};
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +44,23 @@ impl Default for Actuation {
     }
 }
 
+/// What the sim does with a control law's command: the torque held for the tick, or the joint
+/// motor driven at the commanded velocity (a `/joint_command` maps the same way).
+impl From<Command> for Actuation {
+    fn from(cmd: Command) -> Self {
+        match cmd {
+            Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
+            Command::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            } => Actuation::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            },
+        }
+    }
+}
+
 /// Input of one control tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -74,26 +92,6 @@ pub struct TickOutput {
     pub contact: bool,
     /// Largest contact depth during this tick (m), 0 if none.
     pub penetration_m: f64,
-}
-
-/// The ideal model the scenario stands for (for controller design).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Plant {
-    /// `m l² θ̈ = u + m g l sin θ` (θ from the upright).
-    Ankle {
-        /// m (kg).
-        mass_kg: f64,
-        /// l (m).
-        length_m: f64,
-        /// g (m/s²).
-        gravity_m_s2: f64,
-    },
-    /// `q̈ = b τ`.
-    FallingBody {
-        /// `b = 1/I₁ + 1/(I₂ + μ d²)` (1/(kg·m²)), from the actual ODE masses.
-        b: f64,
-    },
 }
 
 /// Pose of one body, for visualisation.

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use control::law::{Law, LawParams};
 use control::lqr::dlqr;
-use control::model::{zoh, Plant, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2};
+use control::model::{zoh, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2};
 use control::theory::{predict, Pole, Prediction, PredictionSpec};
 
 #[derive(Parser, Debug)]
@@ -49,13 +49,6 @@ struct JsonArg {
 }
 
 #[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
-#[value(rename_all = "snake_case")]
-enum Scenario {
-    Ankle,
-    FallingBody,
-}
-
-#[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
 enum Format {
     Table,
     Csv,
@@ -66,7 +59,7 @@ enum Format {
 struct PredictArgs {
     /// Plant: the ankle (inverted pendulum) or the falling body (double integrator).
     #[arg(long, value_enum, default_value = "ankle")]
-    scenario: Scenario,
+    scenario: ScenarioKind,
     /// Control law: lqr | gains | servo | open_loop.
     #[arg(long, default_value = "lqr")]
     law: Law,
@@ -285,7 +278,7 @@ fn build_spec(a: &PredictArgs) -> Result<PredictionSpec, String> {
         ..LawParams::default()
     };
     params.plant = match a.scenario {
-        Scenario::Ankle => {
+        ScenarioKind::Ankle => {
             if a.b.is_some() {
                 return Err("--b applies to --scenario falling_body only".into());
             }
@@ -306,7 +299,7 @@ fn build_spec(a: &PredictArgs) -> Result<PredictionSpec, String> {
                 gravity_m_s2: a.gravity.unwrap_or(dflt),
             }
         }
-        Scenario::FallingBody => {
+        ScenarioKind::FallingBody => {
             if a.mass_kg.is_some() || a.length_m.is_some() || a.gravity.is_some() {
                 return Err("--mass-kg/--length-m/--gravity apply to --scenario ankle only".into());
             }
