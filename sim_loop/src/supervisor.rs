@@ -2,8 +2,9 @@
 //! applies in each tick, and what happens when that controller goes quiet.
 //!
 //! This module is plain Rust (no ROS types) so that every rule below is tested
-//! in isolation; the node adapter feeds it the commands it decoded from
-//! `/joint_command` and applies what [`Supervisor::decide`] returns.
+//! in isolation; [`crate::tick::TickCore`] runs it once per tick, fed with the
+//! commands its [`crate::tick::TickIo`] offers (the node: those decoded from
+//! `/joint_command`).
 //!
 //! Rules (the ros2_control controller-manager discipline, adapted to one joint):
 //! - Exactly one controller is *active*; only its command for the current tick
@@ -27,14 +28,63 @@ use std::sync::{Arc, Mutex};
 
 use sim_core::Actuation;
 
+/// A `fallback` / `fallback_damping` value the sim cannot use.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FallbackError {
+    /// Neither `zero` nor `damp`.
+    #[error("unknown fallback '{0}' (expected 'zero' or 'damp')")]
+    Unknown(String),
+    /// A damping gain that is negative, NaN or infinite.
+    #[error("fallback_damping must be finite and >= 0, got {0}")]
+    Damping(f64),
+}
+
+/// A switch of the active controller that is refused.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum SwitchError {
+    /// No command from this source has arrived since start.
+    #[error("controller '{name}' has not been heard on /joint_command (heard: [{}])", .heard.join(", "))]
+    NotHeard {
+        /// The requested controller.
+        name: String,
+        /// The sources heard so far, sorted.
+        heard: Vec<String>,
+    },
+    /// Heard once, but not within the recency window.
+    #[error("controller '{name}' has been silent for {silent_ticks} ticks")]
+    Silent {
+        /// The requested controller.
+        name: String,
+        /// Ticks since its last command.
+        silent_ticks: u64,
+    },
+}
+
+/// The parameter services answer a refused set with a text reason.
+impl From<FallbackError> for String {
+    fn from(e: FallbackError) -> Self {
+        e.to_string()
+    }
+}
+
+/// The parameter services answer a refused set with a text reason.
+impl From<SwitchError> for String {
+    fn from(e: SwitchError) -> Self {
+        e.to_string()
+    }
+}
+
 /// What the sim applies when the active controller is lost (or not heard yet).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fallback {
     /// Zero torque: the safe default for a plant that rests on the ground.
     Zero,
-    /// Viscous damping `τ = −gain·θ̇` (N·m per rad/s), which bleeds energy
-    /// without trying to hold any posture.
-    Damp { gain_nm_s_per_rad: f64 },
+    /// Viscous damping `τ = −gain·θ̇`, which bleeds energy without trying to
+    /// hold any posture.
+    Damp {
+        /// The damping gain (N·m per rad/s).
+        gain_nm_s_per_rad: f64,
+    },
 }
 
 impl Fallback {
@@ -49,7 +99,7 @@ impl Fallback {
     }
 
     /// Parse the `fallback` parameter (`zero` or `damp`) with the damping gain.
-    pub fn parse(name: &str, damping_gain_nm_s_per_rad: f64) -> Result<Self, String> {
+    pub fn parse(name: &str, damping_gain_nm_s_per_rad: f64) -> Result<Self, FallbackError> {
         match name {
             "zero" => Ok(Fallback::Zero),
             "damp" => {
@@ -58,14 +108,18 @@ impl Fallback {
                         gain_nm_s_per_rad: damping_gain_nm_s_per_rad,
                     })
                 } else {
-                    Err(format!(
-                        "fallback_damping must be finite and >= 0, got {damping_gain_nm_s_per_rad}"
-                    ))
+                    Err(FallbackError::Damping(damping_gain_nm_s_per_rad))
                 }
             }
-            other => Err(format!(
-                "unknown fallback '{other}' (expected 'zero' or 'damp')"
-            )),
+            other => Err(FallbackError::Unknown(other.to_owned())),
+        }
+    }
+
+    /// The parameter's name for this fallback: `zero` or `damp`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Fallback::Zero => "zero",
+            Fallback::Damp { .. } => "damp",
         }
     }
 }
@@ -76,6 +130,7 @@ impl Fallback {
 pub struct WatchdogConfig {
     /// Consecutive stale ticks after which the active controller is lost.
     pub command_timeout_ticks: u32,
+    /// What is applied while no usable command is there.
     pub fallback: Fallback,
     /// Standby controller to make active when the active one is lost.
     pub failover: Option<String>,
@@ -119,8 +174,9 @@ impl WatchdogState {
     }
 }
 
-/// Where the command applied in a tick came from.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Where the command applied in a tick came from (the `source` column of the
+/// sim's `--latency-log`, by [`Source::label`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Source {
     /// The active controller's command for this very tick.
     Active,
@@ -130,11 +186,50 @@ pub enum Source {
     Fallback,
 }
 
+impl Source {
+    /// All sources, in the order of their codes.
+    pub const ALL: [Source; 3] = [Source::Active, Source::Held, Source::Fallback];
+
+    /// Lower-case label: `active`, `held` or `fallback`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Source::Active => "active",
+            Source::Held => "held",
+            Source::Fallback => "fallback",
+        }
+    }
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// A label that is none of [`Source::label`]'s.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown command source '{0}' (active | held | fallback)")]
+pub struct UnknownSource(pub String);
+
+impl std::str::FromStr for Source {
+    type Err = UnknownSource;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Source::ALL
+            .into_iter()
+            .find(|x| x.label() == s)
+            .ok_or_else(|| UnknownSource(s.to_owned()))
+    }
+}
+
 /// The outcome of one tick's arbitration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
+    /// What the scenario applies during the tick.
     pub actuation: Actuation,
+    /// Where it came from.
     pub source: Source,
+    /// The watchdog's state after this tick's decision.
     pub watchdog: WatchdogState,
     /// Set in the tick where the active controller became lost.
     pub became_lost: bool,
@@ -162,6 +257,7 @@ pub enum Offer {
 /// A controller the sim has heard from on `/joint_command`.
 #[derive(Debug)]
 pub struct SourceRecord {
+    /// The source's name (the command's `header.frame_id`).
     pub name: String,
     /// Tick counter value when a valid command from it last arrived.
     last_heard_tick: AtomicU64,
@@ -169,9 +265,11 @@ pub struct SourceRecord {
 }
 
 impl SourceRecord {
+    /// The gate's tick counter when its last valid command arrived.
     pub fn last_heard_tick(&self) -> u64 {
         self.last_heard_tick.load(Ordering::Relaxed)
     }
+    /// Valid commands received from it.
     pub fn commands(&self) -> u64 {
         self.commands.load(Ordering::Relaxed)
     }
@@ -197,6 +295,8 @@ pub struct SwitchGate {
 }
 
 impl SwitchGate {
+    /// A gate for which controllers heard within `recent_ticks` ticks count as
+    /// alive (may be switched to).
     pub fn new(recent_ticks: u64) -> Arc<Self> {
         let gate = Self::default();
         gate.recent_ticks.store(recent_ticks, Ordering::Relaxed);
@@ -204,7 +304,7 @@ impl SwitchGate {
     }
 
     /// Validate a switch request without queuing it (the parameter validator).
-    pub fn validate(&self, name: &str) -> Result<(), String> {
+    pub fn validate(&self, name: &str) -> Result<(), SwitchError> {
         if name.is_empty() {
             // An empty name deliberately hands control to the fallback.
             return Ok(());
@@ -214,33 +314,29 @@ impl SwitchGate {
         let recent = self.recent_ticks.load(Ordering::Relaxed);
         match sources.iter().find(|s| s.name == name) {
             None => {
-                let mut known: Vec<&str> = sources.iter().map(|s| s.name.as_str()).collect();
-                known.sort_unstable();
-                Err(format!(
-                    "controller '{name}' has not been heard on /joint_command (heard: [{}])",
-                    known.join(", ")
-                ))
+                let mut heard: Vec<String> = sources.iter().map(|s| s.name.clone()).collect();
+                heard.sort_unstable();
+                Err(SwitchError::NotHeard {
+                    name: name.to_owned(),
+                    heard,
+                })
             }
-            Some(s) if now.saturating_sub(s.last_heard_tick()) > recent => Err(format!(
-                "controller '{name}' has been silent for {} ticks",
-                now.saturating_sub(s.last_heard_tick())
-            )),
+            Some(s) if now.saturating_sub(s.last_heard_tick()) > recent => {
+                Err(SwitchError::Silent {
+                    name: name.to_owned(),
+                    silent_ticks: now.saturating_sub(s.last_heard_tick()),
+                })
+            }
             Some(_) => Ok(()),
         }
     }
 
     /// Validate and queue a switch; it takes effect at the next tick boundary.
-    pub fn request(&self, name: &str) -> Result<(), String> {
+    pub fn request(&self, name: &str) -> Result<(), SwitchError> {
         self.validate(name)?;
         *self.pending.lock().unwrap_or_else(|e| e.into_inner()) = Some(name.to_owned());
         self.has_pending.store(true, Ordering::Release);
         Ok(())
-    }
-
-    /// Queue a switch without validation (start-up `--active`, failover).
-    pub fn force(&self, name: &str) {
-        *self.pending.lock().unwrap_or_else(|e| e.into_inner()) = Some(name.to_owned());
-        self.has_pending.store(true, Ordering::Release);
     }
 
     fn take_pending(&self) -> Option<String> {
@@ -263,6 +359,7 @@ impl SwitchGate {
             .collect()
     }
 
+    /// Ticks begun since start (never reset by `~/reset`).
     pub fn tick_counter(&self) -> u64 {
         self.tick_counter.load(Ordering::Relaxed)
     }
@@ -283,18 +380,24 @@ pub struct Supervisor {
     last_active: Option<Actuation>,
     consecutive_stale: u32,
     state: WatchdogState,
+    /// A switch the tick loop itself scheduled ([`Supervisor::switch_next_tick`]).
+    own_switch: Option<String>,
 }
 
 /// A change of the active controller made at a tick boundary.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SwitchEvent {
+    /// The controller in charge until this boundary.
     pub from: String,
+    /// The controller in charge from this tick on.
     pub to: String,
     /// True when the watchdog's failover made the switch.
     pub failover: bool,
 }
 
 impl Supervisor {
+    /// A supervisor with `active` in charge (empty: none, the fallback
+    /// applies), sharing its registry and pending switch with `gate`.
     pub fn new(cfg: WatchdogConfig, gate: Arc<SwitchGate>, active: &str) -> Self {
         let state = if active.is_empty() {
             WatchdogState::NoController
@@ -312,23 +415,37 @@ impl Supervisor {
             last_active: None,
             consecutive_stale: 0,
             state,
+            own_switch: None,
         }
     }
 
+    /// The controller in charge (empty: none).
     pub fn active(&self) -> &str {
         &self.active
     }
 
+    /// The watchdog's state after the last decision.
     pub fn watchdog(&self) -> WatchdogState {
         self.state
     }
 
+    /// The watchdog configuration in use.
     pub fn config(&self) -> &WatchdogConfig {
         &self.cfg
     }
 
+    /// Use `cfg` from now on (the node calls it before a tick boundary).
     pub fn set_config(&mut self, cfg: WatchdogConfig) {
         self.cfg = cfg;
+    }
+
+    /// Hand control to `name` at the next tick boundary, without the registry
+    /// check of [`SwitchGate::request`]: for a loop that owns its controllers
+    /// and switches them on its own schedule (the in-process runner), where a
+    /// controller in cold standby has never sent a command. A request through
+    /// the gate for the same boundary wins over it.
+    pub fn switch_next_tick(&mut self, name: &str) {
+        self.own_switch = Some(name.to_owned());
     }
 
     /// Start a tick: flip a pending switch (or a failover) at this boundary
@@ -345,6 +462,11 @@ impl Supervisor {
                 if f != self.active && self.gate.validate(&f).is_ok() {
                     event = Some(self.switch_to(&f, true));
                 }
+            }
+        }
+        if let Some(name) = self.own_switch.take() {
+            if name != self.active {
+                event = Some(self.switch_to(&name, false));
             }
         }
         if let Some(name) = self.gate.take_pending() {
@@ -516,16 +638,6 @@ impl Supervisor {
             recovered: false,
         }
     }
-
-    /// Mark the active controller lost now (DDS reported its writer gone).
-    pub fn mark_lost(&mut self) -> bool {
-        if self.active.is_empty() || self.state == WatchdogState::Lost {
-            return false;
-        }
-        self.state = WatchdogState::Lost;
-        self.consecutive_stale = self.cfg.command_timeout_ticks;
-        true
-    }
 }
 
 #[cfg(test)]
@@ -602,8 +714,16 @@ mod tests {
     fn damp_fallback_opposes_velocity() {
         let f = Fallback::parse("damp", 2.0).unwrap();
         assert_eq!(f.actuation(1.5), torque(-3.0));
-        assert!(Fallback::parse("brake", 1.0).is_err());
-        assert!(Fallback::parse("damp", f64::NAN).is_err());
+        assert_eq!(
+            Fallback::parse("brake", 1.0),
+            Err(FallbackError::Unknown("brake".into()))
+        );
+        assert!(matches!(
+            Fallback::parse("damp", f64::NAN),
+            Err(FallbackError::Damping(g)) if g.is_nan()
+        ));
+        assert_eq!(Fallback::parse("zero", f64::NAN), Ok(Fallback::Zero));
+        assert_eq!(f.name(), "damp");
     }
 
     #[test]
@@ -614,7 +734,11 @@ mod tests {
         s.offer("gains", 0, torque(2.0));
         s.decide(0.0);
         let err = g.request("nope").unwrap_err();
-        assert!(err.contains("not been heard"), "{err}");
+        assert!(
+            matches!(&err, SwitchError::NotHeard { name, heard } if name == "nope" && heard == &["gains", "lqr"]),
+            "{err}"
+        );
+        assert!(err.to_string().contains("heard: [gains, lqr]"), "{err}");
         g.request("gains").unwrap();
         // Until the boundary the old controller is still in charge.
         assert_eq!(s.active(), "lqr");
@@ -649,6 +773,32 @@ mod tests {
         assert_eq!(s.active(), "gains");
         s.offer("gains", 4, torque(2.0));
         assert_eq!(s.decide(0.0).source, Source::Active);
+    }
+
+    #[test]
+    fn source_labels_round_trip() {
+        for s in Source::ALL {
+            assert_eq!(s.label().parse::<Source>(), Ok(s));
+        }
+        assert!("stale".parse::<Source>().is_err());
+    }
+
+    #[test]
+    fn an_own_switch_needs_no_registry_entry_and_flips_at_the_boundary() {
+        let (mut s, _g) = sup("lqr");
+        s.begin_tick(0);
+        s.offer("lqr", 0, torque(1.0));
+        s.decide(0.0);
+        s.switch_next_tick("cold");
+        assert_eq!(s.active(), "lqr");
+        let ev = s.begin_tick(1).unwrap();
+        assert_eq!(
+            (ev.from.as_str(), ev.to.as_str(), ev.failover),
+            ("lqr", "cold", false)
+        );
+        assert_eq!(s.offer("cold", 1, torque(4.0)), Offer::Accepted);
+        assert_eq!(s.decide(0.0).actuation, torque(4.0));
+        assert!(s.begin_tick(2).is_none(), "the switch is made once");
     }
 
     #[test]
@@ -731,6 +881,15 @@ mod tests {
             s.begin_tick(k);
         }
         let err = g.request("gains").unwrap_err();
-        assert!(err.contains("silent"), "{err}");
+        assert!(
+            matches!(
+                err,
+                SwitchError::Silent {
+                    silent_ticks: 99,
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }
