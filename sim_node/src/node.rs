@@ -193,15 +193,19 @@ fn validate_param(shared: &Shared, name: &str, value: &ParameterValue) -> Result
         .unwrap_or_else(|e| e.into_inner())
         .clone();
     match (name, value) {
-        ("active_controller", ParameterValue::String(s)) => shared.gate.validate(s),
+        ("active_controller", ParameterValue::String(s)) => {
+            shared.gate.validate(s).map_err(String::from)
+        }
         ("fallback", ParameterValue::String(s)) => {
             let gain = match cfg.fallback {
                 Fallback::Damp { gain_nm_s_per_rad } => gain_nm_s_per_rad,
                 Fallback::Zero => 5.0,
             };
-            Fallback::parse(s, gain).map(|_| ())
+            Fallback::parse(s, gain).map(|_| ()).map_err(String::from)
         }
-        ("fallback_damping", ParameterValue::Double(g)) => Fallback::parse("damp", *g).map(|_| ()),
+        ("fallback_damping", ParameterValue::Double(g)) => Fallback::parse("damp", *g)
+            .map(|_| ())
+            .map_err(String::from),
         ("failover", ParameterValue::String(_)) => Ok(()),
         ("command_timeout_ticks", ParameterValue::Integer(n)) => {
             if (1..=1_000_000).contains(n) {
