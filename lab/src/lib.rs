@@ -41,6 +41,9 @@ pub enum LabError {
     /// A control law or the theory refused its parameters.
     #[error("control: {0}")]
     Control(#[from] control::ControlError),
+    /// A malformed `--impulse-at` schedule.
+    #[error(transparent)]
+    Schedule(#[from] sim_loop::ScheduleError),
     /// Rendering a figure failed.
     #[error("plot: {0}")]
     Plot(String),
@@ -66,7 +69,10 @@ impl LabError {
     /// The process exit code for this error: 2 for bad input, 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            LabError::Input(_) | LabError::Sim(_) | LabError::Control(_) => 2,
+            LabError::Input(_)
+            | LabError::Sim(_)
+            | LabError::Control(_)
+            | LabError::Schedule(_) => 2,
             _ => 1,
         }
     }

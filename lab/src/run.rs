@@ -1,15 +1,18 @@
 //! The in-process lockstep runner.
 //!
 //! # Semantics (identical to `sim_node --mode lockstep` with `controller_node`, no delay)
-//! For each tick `k = 0, 1, …, N−1` (`N = round(duration / h)`):
+//! Each tick is [`sim_loop::TickCore::tick`], the sim's own tick sequence, with the law in
+//! charge as the only controller. For each tick `k = 0, 1, …, N−1` (`N = round(duration / h)`):
 //! 1. the law in charge answers state `k` (`θ[k]`, `θ̇[k]`, stamp `k·h`) with a command;
 //! 2. the scenario advances one control period with that command held for the whole tick and
 //!    the impulses scheduled for tick `k` (`round(T / h) == k`, the sim's `--impulse-at T:TORQUE`
 //!    rule) added as a torque about the joint axis during that tick only;
 //! 3. the resulting state is state `k + 1`.
 //!
-//! Controller switches (`Switch`) take effect at the tick `round(T / h)`: the old law is
-//! deactivated, the new one activated with the current state (bumpless) and answers that tick.
+//! Controller switches (`Switch`) take effect at the boundary of tick `round(T / h)`: the old
+//! law is deactivated, the new one activated with the current state (bumpless) and answers that
+//! tick. The laws not in charge are in cold standby (not asked), so a switch is scheduled with
+//! [`sim_loop::Supervisor::switch_next_tick`] rather than requested through the gate.
 //!
 //! A run stops early, flagged [`RunResult::diverged`], when a law fails (non-finite command),
 //! a torque exceeds [`sim_core::MAX_ABS_TORQUE_NM`], the scenario refuses a tick, or `|θ|`
@@ -23,36 +26,18 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use control::law::{build, Command, Law, LawParams, State};
-use control::model::Plant as CtlPlant;
-use sim_core::{Actuation, Scenario, ScenarioConfig, TickInput, MAX_ABS_TORQUE_NM};
+use control::law::{build, Controller, Law, LawParams, State};
+use control::model::Plant;
+use sim_core::{Actuation, Scenario, ScenarioConfig, TickOutput, MAX_ABS_TORQUE_NM};
+use sim_loop::{
+    tick_of, Supervisor, SwitchEvent, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig,
+};
 
 use crate::{LabError, Result};
 
-/// What the sim does with a law's command: torque held for the tick, or the joint motor
-/// driven at the commanded velocity (`sim_node` maps a `/joint_command` the same way).
-pub fn actuation(cmd: Command) -> Actuation {
-    match cmd {
-        Command::Torque { torque_nm } => Actuation::Torque { torque_nm },
-        Command::Motor {
-            velocity_rad_s,
-            max_torque_nm,
-        } => Actuation::Motor {
-            velocity_rad_s,
-            max_torque_nm,
-        },
-    }
-}
-
-/// An impulse: a torque about the joint axis (N·m) held for the one tick that starts at
-/// `at_s` (rounded to the nearest tick), like `sim_node --impulse-at T:TORQUE`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Impulse {
-    /// Sim time (s).
-    pub at_s: f64,
-    /// Torque about the joint axis (N·m).
-    pub torque_nm: f64,
-}
+/// An impulse: a torque about the joint axis (N·m) held for the one tick `round(at_s / h)`,
+/// exactly what `sim_node --impulse-at T:TORQUE` schedules.
+pub use sim_loop::ScheduledImpulse as Impulse;
 
 /// A controller switch at sim time `at_s` (rounded to the nearest tick).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -183,7 +168,7 @@ pub struct RunResult {
     /// ODE substeps per tick.
     pub substeps: u32,
     /// The linear plant the scenario stands for (for theory).
-    pub plant: CtlPlant,
+    pub plant: Plant,
     /// Who was in charge from which tick, in time order.
     pub controllers: Vec<InCharge>,
     /// Impulses as applied: (tick, torque N·m), in time order.
@@ -203,26 +188,9 @@ impl RunResult {
     }
 }
 
-/// `round(t / h)` as a tick index (≥ 0), the sim's scheduling rule.
-pub fn tick_of(t_s: f64, period_s: f64) -> u64 {
-    (t_s / period_s).round().max(0.0) as u64
-}
-
-/// The control-side plant of a scenario (`sim_core::Plant` → `control::Plant`).
-pub fn plant_of(scenario: &ScenarioConfig) -> Result<CtlPlant> {
-    let s = Scenario::new(scenario)?;
-    Ok(match s.plant() {
-        sim_core::Plant::Ankle {
-            mass_kg,
-            length_m,
-            gravity_m_s2,
-        } => CtlPlant::Ankle {
-            mass_kg,
-            length_m,
-            gravity_m_s2,
-        },
-        sim_core::Plant::FallingBody { b } => CtlPlant::FallingBody { b },
-    })
+/// The linear plant a scenario stands for ([`Scenario::plant`], from the actual ODE masses).
+pub fn plant_of(scenario: &ScenarioConfig) -> Result<Plant> {
+    Ok(Scenario::new(scenario)?.plant())
 }
 
 /// How strongly an impulse moves θ compared with the same actuator torque: the factor by which
@@ -240,8 +208,8 @@ pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<f64> {
         ScenarioConfig::Ankle(_) => 1.0,
         ScenarioConfig::FallingBody(f) => {
             let b = match plant_of(scenario)? {
-                CtlPlant::FallingBody { b } => b,
-                CtlPlant::Ankle { .. } => 1.0,
+                Plant::FallingBody { b } => b,
+                Plant::Ankle { .. } => 1.0,
             };
             let [sx, _, sz] = f.body_size_m;
             let i1 = f.body_mass_kg * (sx * sx + sz * sz) / 12.0;
@@ -252,7 +220,7 @@ pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<f64> {
 
 /// `params` with `period_s` set to the scenario's control period and `plant` to the
 /// scenario's ideal plant — what a correctly configured `controller_node` uses.
-pub fn matched(params: &LawParams, period_s: f64, plant: CtlPlant) -> LawParams {
+pub fn matched(params: &LawParams, period_s: f64, plant: Plant) -> LawParams {
     LawParams {
         period_s,
         plant,
@@ -298,28 +266,82 @@ fn check_spec(spec: &RunSpec) -> Result<()> {
     Ok(())
 }
 
-/// Run one spec in this thread (see the module docs for the exact semantics).
-pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
-    check_spec(spec)?;
-    let started = Instant::now();
-    let mut scenario = Scenario::new(&spec.scenario)?;
-    let h = spec.period_s();
-    let substeps = spec.scenario.common().substeps;
-    let plant = match scenario.plant() {
-        sim_core::Plant::Ankle {
-            mass_kg,
-            length_m,
-            gravity_m_s2,
-        } => CtlPlant::Ankle {
-            mass_kg,
-            length_m,
-            gravity_m_s2,
-        },
-        sim_core::Plant::FallingBody { b } => CtlPlant::FallingBody { b },
-    };
-    let n = spec.ticks();
+/// Why the law in charge did not give a command to apply.
+enum Stop {
+    /// The law failed (non-finite state or command).
+    Law(String),
+    /// Its torque exceeds what the sim accepts (N·m).
+    Torque(f64),
+    /// The run's last state: the torque the law answers it with (N·m), not applied.
+    Last(f64),
+}
 
-    // Controllers in charge, in time order (a switch at tick 0 replaces the first law).
+/// The controllers of an in-process run: the law in charge answers each state; the others wait
+/// in cold standby.
+struct Laws<'a> {
+    plan: &'a [InCharge],
+    laws: Vec<Box<dyn Controller>>,
+    /// The supervisor's name for each plan entry (unique, so that a switch between two entries
+    /// of the same law is a switch too).
+    keys: Vec<String>,
+    current: usize,
+    /// Set for the last state: answer it, then stop before stepping.
+    last: bool,
+    stop: Option<Stop>,
+}
+
+fn law_state(o: &TickOutput) -> State {
+    State {
+        stamp_s: o.sim_time_s,
+        position_rad: o.theta_rad,
+        velocity_rad_s: o.omega_rad_s,
+    }
+}
+
+impl TickIo for Laws<'_> {
+    fn on_switch(&mut self, event: &SwitchEvent, state: &TickOutput) {
+        if let Some(next) = self.keys.iter().position(|k| *k == event.to) {
+            self.laws[self.current].deactivate();
+            self.current = next;
+            self.laws[next].activate(&law_state(state));
+        }
+    }
+
+    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+
+    fn offer_commands(
+        &mut self,
+        supervisor: &mut Supervisor,
+        state: &TickOutput,
+        stamp_ns: i64,
+    ) -> Waited {
+        let cmd = match self.laws[self.current].update(&law_state(state)) {
+            Ok(c) => c,
+            Err(e) => {
+                let name = &self.plan[self.current].name;
+                self.stop = Some(Stop::Law(format!("law {name}: {e}")));
+                return Waited::Stopped;
+            }
+        };
+        let actuation = Actuation::from(cmd);
+        if let Actuation::Torque { torque_nm } = actuation {
+            if torque_nm.abs() > MAX_ABS_TORQUE_NM {
+                self.stop = Some(Stop::Torque(torque_nm));
+                return Waited::Stopped;
+            }
+        }
+        if self.last {
+            self.stop = Some(Stop::Last(cmd.torque_nm().unwrap_or(0.0)));
+            return Waited::Stopped;
+        }
+        supervisor.offer(&self.keys[self.current], stamp_ns, actuation);
+        Waited::Got
+    }
+}
+
+/// Who is in charge from which tick: the first law, then the switches in time order (a switch at
+/// the tick of the previous entry replaces it).
+fn plan_of(spec: &RunSpec, h: f64, plant: Plant) -> Vec<InCharge> {
     let mut plan: Vec<InCharge> = vec![InCharge {
         from_tick: 0,
         name: spec.name.clone(),
@@ -342,39 +364,54 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
             plan.push(entry);
         }
     }
+    plan
+}
+
+/// Run one spec in this thread (see the module docs for the exact semantics).
+pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
+    check_spec(spec)?;
+    let started = Instant::now();
+    let scenario = Scenario::new(&spec.scenario)?;
+    let h = spec.period_s();
+    let substeps = spec.scenario.common().substeps;
+    let plant = scenario.plant();
+    let n = spec.ticks();
+    let plan = plan_of(spec, h, plant);
     let mut laws = Vec::with_capacity(plan.len());
     for p in &plan {
         laws.push(build(p.law, &p.params)?);
     }
-    let mut impulses: Vec<(u64, f64)> = spec
-        .impulses
-        .iter()
-        .map(|i| (tick_of(i.at_s, h), i.torque_nm))
+    let keys: Vec<String> = (0..plan.len())
+        .map(|i| format!("{i}:{}", plan[i].name))
         .collect();
-    impulses.sort_by_key(|a| a.0);
+    let supervisor = Supervisor::new(WatchdogConfig::default(), SwitchGate::new(0), &keys[0]);
+    let mut core = TickCore::new(scenario, supervisor, spec.impulses.clone());
+    let mut io = Laws {
+        plan: &plan,
+        laws,
+        keys,
+        current: 0,
+        last: false,
+        stop: None,
+    };
+    io.laws[0].activate(&law_state(core.state()));
 
     let mut samples = Vec::with_capacity(n as usize + 1);
-    let mut current = 0usize;
     let mut diverged = None;
-    let mut st = scenario.state();
-    let state_of = |o: &sim_core::TickOutput| State {
-        stamp_s: o.tick as f64 * h,
-        position_rad: o.theta_rad,
-        velocity_rad_s: o.omega_rad_s,
-    };
-    laws[0].activate(&state_of(&st));
+    // Plan entries whose tick has come (the last of them is in charge).
+    let mut due = 1;
     for k in 0..=n {
-        while current + 1 < plan.len() && plan[current + 1].from_tick <= k {
-            laws[current].deactivate();
-            current += 1;
-            laws[current].activate(&state_of(&st));
+        while due < plan.len() && plan[due].from_tick <= k {
+            core.supervisor_mut().switch_next_tick(&io.keys[due]);
+            due += 1;
         }
+        let st = *core.state();
         let mut sample = RunSample {
             tick: k,
             t_s: k as f64 * h,
             theta_rad: st.theta_rad,
             omega_rad_s: st.omega_rad_s,
-            controller: current,
+            controller: due - 1,
             ..RunSample::default()
         };
         if !(st.theta_rad.is_finite() && st.theta_rad.abs() <= spec.divergence_rad) {
@@ -389,20 +426,15 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
             });
             break;
         }
-        let cmd = match laws[current].update(&state_of(&st)) {
-            Ok(c) => c,
-            Err(e) => {
+        io.last = k == n;
+        let report = core.tick(&mut io);
+        match io.stop.take() {
+            Some(Stop::Law(reason)) => {
                 samples.push(sample);
-                diverged = Some(Divergence {
-                    tick: k,
-                    reason: format!("law {}: {e}", plan[current].name),
-                });
+                diverged = Some(Divergence { tick: k, reason });
                 break;
             }
-        };
-        let actuation = actuation(cmd);
-        if let Actuation::Torque { torque_nm } = actuation {
-            if torque_nm.abs() > MAX_ABS_TORQUE_NM {
+            Some(Stop::Torque(torque_nm)) => {
                 sample.torque_nm = torque_nm;
                 samples.push(sample);
                 diverged = Some(Divergence {
@@ -411,42 +443,35 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
                 });
                 break;
             }
-        }
-        if k == n {
-            sample.torque_nm = cmd.torque_nm().unwrap_or(0.0);
-            samples.push(sample);
-            break;
-        }
-        let imp: f64 = impulses
-            .iter()
-            .filter(|(t, _)| *t == k)
-            .map(|(_, v)| v)
-            .sum();
-        let axis = scenario.joint_axis_world();
-        let input = TickInput {
-            actuation,
-            impulse_torque_nm: [axis[0] * imp, axis[1] * imp, axis[2] * imp],
-        };
-        match scenario.tick(&input) {
-            Ok(out) => {
-                sample.torque_nm = out.applied_torque_nm;
-                sample.impulse_nm = imp;
-                sample.contact = out.contact;
-                sample.penetration_m = out.penetration_m;
+            Some(Stop::Last(torque_nm)) => {
+                sample.torque_nm = torque_nm;
                 samples.push(sample);
-                st = out;
-            }
-            Err(e) => {
-                samples.push(sample);
-                diverged = Some(Divergence {
-                    tick: k,
-                    reason: format!("sim refused tick {k}: {e}"),
-                });
                 break;
             }
+            None => {}
         }
+        if let Some(r) = report.refused {
+            samples.push(sample);
+            diverged = Some(Divergence {
+                tick: k,
+                reason: format!("sim refused tick {k}: {}", r.error),
+            });
+            break;
+        }
+        let out = core.state();
+        sample.torque_nm = out.applied_torque_nm;
+        sample.impulse_nm = report.scheduled_impulse_nm;
+        sample.contact = out.contact;
+        sample.penetration_m = out.penetration_m;
+        samples.push(sample);
     }
-    laws[current].deactivate();
+    io.laws[io.current].deactivate();
+    let mut impulses: Vec<(u64, f64)> = core
+        .schedule()
+        .iter()
+        .map(|i| (tick_of(i.at_s, h), i.torque_nm))
+        .collect();
+    impulses.sort_by_key(|a| a.0);
     impulses.retain(|(t, _)| *t < n.max(1));
     Ok(RunResult {
         samples,
@@ -500,29 +525,6 @@ where
         .into_iter()
         .map(|r| r.expect("every index is taken exactly once"))
         .collect()
-}
-
-/// Parse `T:TORQUE[,T:TORQUE…]` (the sim's `--impulse-at` syntax).
-pub fn parse_impulses(spec: &str) -> Result<Vec<Impulse>> {
-    let mut out = Vec::new();
-    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (t, v) = item
-            .split_once(':')
-            .ok_or_else(|| LabError::input(format!("impulse '{item}' is not T:TORQUE")))?;
-        let at_s: f64 = t.trim().parse().map_err(|_| {
-            LabError::input(format!("impulse '{item}': time '{t}' is not a number"))
-        })?;
-        let torque_nm: f64 = v.trim().parse().map_err(|_| {
-            LabError::input(format!("impulse '{item}': torque '{v}' is not a number"))
-        })?;
-        if !(at_s.is_finite() && at_s >= 0.0 && torque_nm.is_finite()) {
-            return Err(LabError::input(format!(
-                "impulse '{item}': time must be finite and >= 0, torque finite"
-            )));
-        }
-        out.push(Impulse { at_s, torque_nm });
-    }
-    Ok(out)
 }
 
 /// Parse `T:LAW[,T:LAW…]` controller switches (law parameters = `base`).
@@ -681,8 +683,8 @@ mod tests {
         ))
         .unwrap();
         let b = match r.plant {
-            CtlPlant::FallingBody { b } => b,
-            CtlPlant::Ankle { .. } => unreachable!(),
+            Plant::FallingBody { b } => b,
+            Plant::Ankle { .. } => unreachable!(),
         };
         // θ̇ after the one-tick impulse = (1/J₂)·τ·h.
         let want = g * b * 1.0 * spec_h();
@@ -695,12 +697,7 @@ mod tests {
     }
 
     #[test]
-    fn parsers_name_the_bad_item() {
-        assert_eq!(parse_impulses("1:0.5, 0:2").unwrap().len(), 2);
-        for bad in ["1", "x:1", "1:y", "-1:1"] {
-            let e = parse_impulses(bad).unwrap_err().to_string();
-            assert!(e.contains(bad), "{e}");
-        }
+    fn switch_parser_names_the_bad_item() {
         let e = parse_switches("1:pid", &LawParams::default())
             .unwrap_err()
             .to_string();

@@ -14,21 +14,15 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use control::law::{Law, LawParams};
 use lab::analysis::Trace;
 use lab::bag::{read_bag, TraceOptions};
 use lab::plot::{plot_trace, PlotOptions};
-use lab::run::{parse_impulses, parse_switches, plant_of, run_in_process, RunSpec};
+use lab::run::{parse_switches, plant_of, run_in_process, RunSpec};
 use lab::LabError;
-use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
-
-#[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
-#[value(rename_all = "snake_case")]
-enum Scenario {
-    Ankle,
-    FallingBody,
-}
+use sim_core::{ScenarioConfig, ScenarioKind};
+use sim_loop::parse_impulses;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -51,7 +45,7 @@ struct Cli {
     svg: bool,
     /// Scenario (run: what to simulate; bag: which plant the theory uses, default from the joint).
     #[arg(long, value_enum)]
-    scenario: Option<Scenario>,
+    scenario: Option<ScenarioKind>,
     /// Law (run: the first law in charge, default gains; bag: force this law for every controller).
     #[arg(long)]
     law: Option<String>,
@@ -121,13 +115,10 @@ fn params_from(cli: &Cli) -> lab::Result<LawParams> {
 }
 
 fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
-    let mut sc = match cli.scenario.unwrap_or(Scenario::Ankle) {
-        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig {
-            ground: !cli.no_ground,
-            ..AnkleConfig::default()
-        }),
-        Scenario::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
-    };
+    let mut sc = ScenarioConfig::default_for(cli.scenario.unwrap_or(ScenarioKind::Ankle));
+    if let ScenarioConfig::Ankle(a) = &mut sc {
+        a.ground = !cli.no_ground;
+    }
     if !(cli.rate.is_finite() && cli.rate > 0.0) {
         return Err(LabError::input(format!(
             "--rate must be > 0, got {}",
@@ -212,15 +203,10 @@ fn run(cli: &Cli) -> lab::Result<String> {
                 .ok_or_else(|| LabError::input(format!("--law-of '{item}' is not NAME=LAW")))?;
             law_of.push((n.trim().to_string(), law_arg(l.trim())?));
         }
-        let plant = match cli.scenario {
-            None => None,
-            Some(Scenario::Ankle) => {
-                Some(plant_of(&ScenarioConfig::Ankle(AnkleConfig::default()))?)
-            }
-            Some(Scenario::FallingBody) => Some(plant_of(&ScenarioConfig::FallingBody(
-                FallingBodyConfig::default(),
-            ))?),
-        };
+        let plant = cli
+            .scenario
+            .map(|k| plant_of(&ScenarioConfig::default_for(k)))
+            .transpose()?;
         let topt = TraceOptions {
             plant,
             params,

@@ -13,14 +13,7 @@ use lab::sweep::{
     combos, heatmap, parse_list, parse_range, run_sweep, write_csv, HeatValue, SweepSpec,
 };
 use lab::LabError;
-use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
-
-#[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
-#[value(rename_all = "snake_case")]
-enum Scenario {
-    Ankle,
-    FallingBody,
-}
+use sim_core::{ScenarioConfig, ScenarioKind};
 
 #[derive(Copy, Clone, Debug, ValueEnum, PartialEq, Eq)]
 #[value(rename_all = "snake_case")]
@@ -56,8 +49,8 @@ struct Cli {
     #[arg(long, default_value = "1e-10")]
     cfm: String,
     /// Scenario.
-    #[arg(long, value_enum, default_value_t = Scenario::Ankle)]
-    scenario: Scenario,
+    #[arg(long, value_enum, default_value_t = ScenarioKind::Ankle)]
+    scenario: ScenarioKind,
     /// Turn the ankle's ground plane off.
     #[arg(long)]
     no_ground: bool,
@@ -91,13 +84,10 @@ struct Cli {
 }
 
 fn run(cli: &Cli) -> lab::Result<()> {
-    let mut scenario = match cli.scenario {
-        Scenario::Ankle => ScenarioConfig::Ankle(AnkleConfig {
-            ground: !cli.no_ground,
-            ..AnkleConfig::default()
-        }),
-        Scenario::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
-    };
+    let mut scenario = ScenarioConfig::default_for(cli.scenario);
+    if let ScenarioConfig::Ankle(a) = &mut scenario {
+        a.ground = !cli.no_ground;
+    }
     scenario.validate()?;
     if !(cli.impulse.is_finite() && cli.duration.is_finite() && cli.duration > 0.0) {
         return Err(LabError::input(
