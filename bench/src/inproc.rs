@@ -5,16 +5,18 @@
 //!   (tracking a slow sine so the state never decays into subnormal floats). The criterion
 //!   version of the same measurement: `cargo bench -p sim_core --bench tick`.
 //! * [`lockstep_in_process`] is the lockstep loop of `sim_node` + `controller_node --law gains`
-//!   with the transport taken out: state → [`control::Controller::update`] → tick, on one
-//!   thread, with the same scenario configuration the DDS lockstep run uses (`sim_node`
-//!   defaults at `--rate-hz 1000`).
+//!   with the transport taken out: the sim's own tick sequence ([`sim_loop::TickCore::tick`]:
+//!   boundary, supervisor, decision, step) with the law answering each state directly
+//!   ([`control::Controller::update`]), on one thread, with the same scenario configuration the
+//!   DDS lockstep run uses (`sim_node` defaults at `--rate-hz 1000`).
 
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use control::{build, Law, LawParams, State};
+use control::{build, Controller, Law, LawParams, State};
 use serde::Serialize;
-use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickInput};
+use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickInput, TickOutput};
+use sim_loop::{Supervisor, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig};
 
 use crate::procs::check_interrupted;
 
@@ -89,34 +91,71 @@ pub fn lockstep_scenario(rate_hz: f64) -> ScenarioConfig {
     ScenarioConfig::Ankle(a)
 }
 
+/// The controller's name, as `controller_node --law gains` names itself.
+const CONTROLLER: &str = "gains";
+
+/// One law answering every state at once: lockstep with a zero-latency transport.
+struct Direct {
+    law: Box<dyn Controller>,
+    failed: Option<control::ControlError>,
+}
+
+fn law_state(o: &TickOutput) -> State {
+    State {
+        stamp_s: o.sim_time_s,
+        position_rad: o.theta_rad,
+        velocity_rad_s: o.omega_rad_s,
+    }
+}
+
+impl TickIo for Direct {
+    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+
+    fn offer_commands(
+        &mut self,
+        sup: &mut Supervisor,
+        state: &TickOutput,
+        stamp_ns: i64,
+    ) -> Waited {
+        match self.law.update(&law_state(state)) {
+            Ok(cmd) => {
+                sup.offer(CONTROLLER, stamp_ns, Actuation::from(cmd));
+                Waited::Got
+            }
+            Err(e) => {
+                self.failed = Some(e);
+                Waited::Stopped
+            }
+        }
+    }
+}
+
 /// In-process lockstep ticks/s over about `seconds` (gains law, default K).
 pub fn lockstep_in_process(rate_hz: f64, seconds: f64) -> anyhow::Result<f64> {
-    let mut sim = Scenario::new(&lockstep_scenario(rate_hz)).context("scenario")?;
+    let sim = Scenario::new(&lockstep_scenario(rate_hz)).context("scenario")?;
     let params = LawParams {
         period_s: 1.0 / rate_hz,
         ..LawParams::default()
     };
-    let mut law = build(Law::Gains, &params).context("gains law")?;
-    let mut state = sim.state();
-    law.activate(&State {
-        stamp_s: state.sim_time_s,
-        position_rad: state.theta_rad,
-        velocity_rad_s: state.omega_rad_s,
-    });
+    let mut io = Direct {
+        law: build(Law::Gains, &params).context("gains law")?,
+        failed: None,
+    };
+    let sup = Supervisor::new(WatchdogConfig::default(), SwitchGate::new(0), CONTROLLER);
+    let mut core = TickCore::new(sim, sup, Vec::new());
+    io.law.activate(&law_state(core.state()));
     let budget = Duration::from_secs_f64(seconds);
     let start = Instant::now();
     let mut ticks = 0u64;
     while start.elapsed() < budget {
         for _ in 0..1000 {
-            let cmd = law.update(&State {
-                stamp_s: state.sim_time_s,
-                position_rad: state.theta_rad,
-                velocity_rad_s: state.omega_rad_s,
-            })?;
-            state = sim.tick(&TickInput {
-                actuation: lab::run::actuation(cmd),
-                impulse_torque_nm: [0.0; 3],
-            })?;
+            let r = core.tick(&mut io);
+            if let Some(e) = io.failed.take() {
+                return Err(e).context("gains law");
+            }
+            if let Some(r) = r.refused {
+                return Err(r.error).context("tick refused");
+            }
             ticks += 1;
         }
         check_interrupted()?;

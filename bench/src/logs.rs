@@ -3,17 +3,8 @@
 use std::path::Path;
 
 use anyhow::{bail, Context as _};
-
-/// Where a tick's command came from (the CSV's `source` column).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Source {
-    /// The active controller's command stamped for this tick.
-    Active,
-    /// None in time: the last command held (a stale tick).
-    Held,
-    /// The fallback (before the first command, or after the controller counted as lost).
-    Fallback,
-}
+/// Where a tick's command came from (the CSV's `source` column, by its label).
+pub use sim_loop::Source;
 
 /// One CSV row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,12 +36,9 @@ pub fn parse_csv(text: &str) -> anyhow::Result<Vec<Tick>> {
         if f.len() != 4 {
             bail!("latency CSV line {}: {line:?}", i + 1);
         }
-        let source = match f[3] {
-            "active" => Source::Active,
-            "held" => Source::Held,
-            "fallback" => Source::Fallback,
-            s => bail!("latency CSV line {}: unknown source {s:?}", i + 1),
-        };
+        let source: Source = f[3]
+            .parse()
+            .with_context(|| format!("latency CSV line {}", i + 1))?;
         out.push(Tick {
             tick: f[0].parse().with_context(|| format!("line {}", i + 1))?,
             latency_us: if f[1].is_empty() {
