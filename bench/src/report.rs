@@ -225,7 +225,7 @@ pub struct LockstepSummary {
     pub runs: Vec<Lockstep>,
 }
 
-/// A target of issue 7 and where we stand.
+/// A performance target of the stack (README "Performance") and where this run stands.
 #[derive(Debug, Clone, Serialize)]
 pub struct Target {
     /// What.
@@ -269,7 +269,7 @@ pub struct Results {
     pub ode_us_per_tick: BTreeMap<String, OdeCost>,
     /// RSS / CPU% per scenario ("30hz", "1khz") and controller.
     pub resources: BTreeMap<String, BTreeMap<String, serde_json::Value>>,
-    /// The targets of issue 7.
+    /// The performance targets and where this run stands.
     pub targets: Vec<Target>,
     /// Parts that failed (the rest still ran).
     pub errors: Vec<String>,

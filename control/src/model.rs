@@ -349,7 +349,7 @@ mod tests {
         assert!(close(d.a[(1, 1)], H.cosh(), 1e-15));
         assert!(close(d.b[0], H.cosh() - 1.0, 1e-15));
         assert!(close(d.b[1], H.sinh(), 1e-15));
-        // The rounded values.
+        // The rounded values the module docs quote.
         assert!(close(d.a[(0, 0)], 1.000556, 5e-7));
         assert!(close(d.a[(0, 1)], 0.033340, 5e-7));
         assert!(close(d.b[0], 0.000556, 5e-7));

@@ -1,4 +1,4 @@
-//! Determinism, validation, refusal of bad inputs, reset, serde — issue 2's non-physics tests.
+//! Determinism, validation, refusal of bad inputs, reset, serde: the non-physics tests.
 #![allow(clippy::field_reassign_with_default)] // nested configs read better edited in place
 
 use sim_core::{

@@ -1,4 +1,4 @@
-//! Issue 2's physics tests of the two scenarios (numbers printed with `--nocapture`).
+//! Physics tests of the two scenarios (numbers printed with `--nocapture`).
 #![allow(clippy::field_reassign_with_default)] // nested configs read better edited in place
 
 use std::f64::consts::PI;
