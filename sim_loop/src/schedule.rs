@@ -120,7 +120,8 @@ mod tests {
 
     #[test]
     fn rejects_garbage_with_the_item_named() {
-        let cases: [(&str, fn(&ScheduleError) -> bool); 6] = [
+        type Is = fn(&ScheduleError) -> bool;
+        let cases: [(&str, Is); 6] = [
             ("1", |e| matches!(e, ScheduleError::Syntax(_))),
             ("a:1", |e| matches!(e, ScheduleError::Time { .. })),
             ("1:b", |e| matches!(e, ScheduleError::Torque { .. })),

@@ -656,6 +656,21 @@ mod tests {
         )
     }
 
+    /// `lqr` active, `failover` set, both controllers heard in tick 0.
+    fn both_heard_with_failover(failover: &str) -> (Supervisor, Arc<SwitchGate>) {
+        let gate = SwitchGate::new(30);
+        let cfg = WatchdogConfig {
+            failover: Some(failover.into()),
+            ..WatchdogConfig::default()
+        };
+        let mut s = Supervisor::new(cfg, Arc::clone(&gate), "lqr");
+        s.begin_tick(0);
+        s.offer("lqr", 0, torque(1.0));
+        s.offer("gains", 0, torque(2.0));
+        s.decide(0.0);
+        (s, gate)
+    }
+
     #[test]
     fn only_the_active_controllers_stamp_matched_command_is_applied() {
         let (mut s, _g) = sup("lqr");
@@ -752,16 +767,7 @@ mod tests {
 
     #[test]
     fn failover_takes_over_after_loss() {
-        let gate = SwitchGate::new(30);
-        let cfg = WatchdogConfig {
-            failover: Some("gains".into()),
-            ..WatchdogConfig::default()
-        };
-        let mut s = Supervisor::new(cfg, Arc::clone(&gate), "lqr");
-        s.begin_tick(0);
-        s.offer("lqr", 0, torque(1.0));
-        s.offer("gains", 0, torque(2.0));
-        s.decide(0.0);
+        let (mut s, _gate) = both_heard_with_failover("gains");
         for k in 1..=3 {
             s.begin_tick(k);
             s.offer("gains", k, torque(2.0));
@@ -814,16 +820,7 @@ mod tests {
 
     #[test]
     fn a_dead_switch_target_escalates_to_lost_and_fails_over() {
-        let gate = SwitchGate::new(30);
-        let cfg = WatchdogConfig {
-            failover: Some("lqr".into()),
-            ..WatchdogConfig::default()
-        };
-        let mut s = Supervisor::new(cfg, Arc::clone(&gate), "lqr");
-        s.begin_tick(0);
-        s.offer("lqr", 0, torque(1.0));
-        s.offer("gains", 0, torque(2.0));
-        s.decide(0.0);
+        let (mut s, gate) = both_heard_with_failover("lqr");
         gate.request("gains").unwrap();
         s.begin_tick(1); // flips to gains, which then dies
         s.offer("lqr", 1, torque(1.0));
