@@ -1,7 +1,8 @@
 //! Lab tools for the paper reproduction: everything a user does *after* the stack ran.
 //!
 //! * [`run`] — the **in-process lockstep runner**: a [`sim_core::Scenario`] and a
-//!   [`control::law`] controller stepped directly in one thread, with exactly the semantics of
+//!   [`control::law`] controller stepped in one thread through the sim's own tick sequence
+//!   ([`sim_loop::TickCore`]), with exactly the semantics of
 //!   `sim_node --mode lockstep` + `controller_node` (state `k` → `law.update` → command applied
 //!   during tick `k`, impulse during its own tick, no delay), and [`run::run_many`] which runs
 //!   many such worlds in parallel on threads (each thread owns its worlds).

@@ -349,7 +349,7 @@ impl SwitchGate {
             .take()
     }
 
-    /// Names and command counts of all sources heard so far.
+    /// `(name, commands, last heard tick)` of every source heard so far.
     pub fn sources(&self) -> Vec<(String, u64, u64)> {
         self.sources
             .lock()
