@@ -1,7 +1,8 @@
 //! Lab tools for the paper reproduction: everything a user does *after* the stack ran.
 //!
 //! * [`run`] — the **in-process lockstep runner**: a [`sim_core::Scenario`] and a
-//!   [`control::law`] controller stepped directly in one thread, with exactly the semantics of
+//!   [`control::law`] controller stepped in one thread through the sim's own tick sequence
+//!   ([`sim_loop::TickCore`]), with exactly the semantics of
 //!   `sim_node --mode lockstep` + `controller_node` (state `k` → `law.update` → command applied
 //!   during tick `k`, impulse during its own tick, no delay), and [`run::run_many`] which runs
 //!   many such worlds in parallel on threads (each thread owns its worlds).
@@ -41,6 +42,9 @@ pub enum LabError {
     /// A control law or the theory refused its parameters.
     #[error("control: {0}")]
     Control(#[from] control::ControlError),
+    /// A malformed `--impulse-at` schedule.
+    #[error(transparent)]
+    Schedule(#[from] sim_loop::ScheduleError),
     /// Rendering a figure failed.
     #[error("plot: {0}")]
     Plot(String),
@@ -66,7 +70,10 @@ impl LabError {
     /// The process exit code for this error: 2 for bad input, 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            LabError::Input(_) | LabError::Sim(_) | LabError::Control(_) => 2,
+            LabError::Input(_)
+            | LabError::Sim(_)
+            | LabError::Control(_)
+            | LabError::Schedule(_) => 2,
             _ => 1,
         }
     }
