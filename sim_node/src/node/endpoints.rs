@@ -1,0 +1,106 @@
+//! The topic endpoints the tick loop owns and the publishing of state,
+//! `/clock` and `/active_controller`.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use msgs::{qos, topics, Clock, Header, JointState, RosMessage, StringMsg, WrenchStamped};
+use ros2_client::{Name, Node, Publisher, Subscription};
+use tracing::warn;
+
+use super::{stamp_of, Sim};
+use crate::stats::Stats;
+
+/// Endpoints owned by the tick loop.
+pub(super) struct Endpoints {
+    pub(super) states: Publisher<JointState>,
+    pub(super) clock: Publisher<Clock>,
+    pub(super) active: Publisher<StringMsg>,
+    pub(super) impulses: Subscription<WrenchStamped>,
+}
+
+pub(super) fn make_endpoints(
+    node: &mut Node,
+    period: Duration,
+) -> anyhow::Result<(Endpoints, Subscription<JointState>)> {
+    // The tick loop's reliable writers may block at most a tenth of a period
+    // when a slow reader fills their window (then the sample is dropped and
+    // counted), never msgs' default 5 ms (5 ticks at 1 kHz). Same QoS policy
+    // otherwise: how long to block is local and does not affect matching.
+    let on_tick = |q: ros2_client::QosProfile| {
+        q.reliability_reliable(ros2_client::qos::WhenFull::Wait(period / 10))
+    };
+    fn topic<M: RosMessage>(
+        node: &mut Node,
+        name: &str,
+        q: &ros2_client::QosProfile,
+    ) -> anyhow::Result<ros2_client::dds::rustdds::Topic> {
+        let n = Name::parse(name).map_err(|e| anyhow::anyhow!("topic {name}: {e:?}"))?;
+        node.create_topic(&n, M::type_name(), q)
+            .map_err(|e| anyhow::anyhow!("topic {name}: {e:?}"))
+    }
+    let t = topic::<JointState>(node, topics::JOINT_STATES, &qos::state())?;
+    let states = node
+        .create_publisher(&t, Some(on_tick(qos::state())))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic::<Clock>(node, topics::CLOCK, &qos::clock())?;
+    let clock = node
+        .create_publisher(&t, Some(on_tick(qos::clock())))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic::<StringMsg>(node, topics::ACTIVE_CONTROLLER, &qos::active_controller())?;
+    let active = node
+        .create_publisher(&t, Some(qos::active_controller()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic::<JointState>(node, topics::JOINT_COMMAND, &qos::command())?;
+    let commands: Subscription<JointState> = node
+        .create_subscription(&t, Some(qos::command()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic::<WrenchStamped>(node, topics::IMPULSE, &qos::impulse())?;
+    let impulses = node
+        .create_subscription(&t, Some(qos::impulse()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok((
+        Endpoints {
+            states,
+            clock,
+            active,
+            impulses,
+        },
+        commands,
+    ))
+}
+
+/// Count a failed publish; log the 1st, 2nd, 4th, 8th... so a slow
+/// subscriber cannot flood the log from the tick loop.
+fn publish_failed(stats: &Stats, topic: &str, e: impl std::fmt::Debug) {
+    let n = stats.publish_failures.fetch_add(1, Ordering::Relaxed) + 1;
+    if n.is_power_of_two() {
+        warn!("publishing {topic} failed ({n} failures so far): {e:?}");
+    }
+}
+
+impl Sim {
+    pub(super) fn publish_active(&self) {
+        if let Err(e) = self.ep.active.publish(StringMsg::new(self.sup.active())) {
+            warn!("publishing /active_controller failed: {e:?}");
+        }
+    }
+
+    pub(super) fn publish_state(&self) {
+        let st = &self.last_state;
+        let stamp = stamp_of(st.sim_time_s);
+        let msg = JointState::single(
+            Header::new(stamp, ""),
+            self.joint,
+            st.theta_rad,
+            st.omega_rad_s,
+            st.applied_torque_nm,
+        );
+        if let Err(e) = self.ep.states.publish(msg) {
+            publish_failed(&self.shared.stats, topics::JOINT_STATES, e);
+        }
+        if let Err(e) = self.ep.clock.publish(Clock { clock: stamp }) {
+            publish_failed(&self.shared.stats, topics::CLOCK, e);
+        }
+    }
+}

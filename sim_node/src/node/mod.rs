@@ -1,0 +1,421 @@
+//! The ROS 2 adapter of the sim: wires the ODE [`Scenario`], the
+//! [`Supervisor`] and the fixed-grid clock to DDS topics, parameters and
+//! services. Everything that decides *what* to apply lives in the pure modules;
+//! this module only moves data between them and the wire.
+//!
+//! Threads: the tick loop (this module's [`run`], which owns the scenario and
+//! the topic endpoints), the ros2-client spinner (parameter services), a
+//! service thread (`~/pause`, `~/step`, `~/reset`), and a diagnostics thread
+//! (`/diagnostics` at 1 Hz and at once on watchdog events). Only atomics and
+//! channels cross between them, so services and parameters answer while the
+//! loop runs flat out.
+
+mod diagnostics;
+mod endpoints;
+mod intake;
+mod latency_log;
+mod lockstep;
+mod params;
+mod realtime;
+mod services;
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context as _};
+use msgs::{JointState, Time};
+use ros2_client::{Node, NodeName, NodeOptions, ParameterValue, Subscription};
+use sim_core::{Actuation, Scenario, TickInput, TickOutput};
+use tracing::{error, info, warn};
+
+use crate::config::{Mode, SimConfig};
+use crate::stats::{get, inc, Stats};
+use crate::supervisor::{Decision, Source, Supervisor, SwitchGate, WatchdogConfig};
+use crate::wire::Limits;
+
+use endpoints::{make_endpoints, Endpoints};
+use intake::{CommandStream, Waited};
+use latency_log::TickRecord;
+use services::{start_services, ControlRequest};
+
+/// What the diagnostics thread shows besides the counters; written by the
+/// tick loop only when something changes.
+#[derive(Clone, Debug, Default)]
+struct Snapshot {
+    active: String,
+    watchdog: String,
+    lost_controller: Option<String>,
+    paused: bool,
+    last_event: String,
+}
+
+struct Shared {
+    stats: Stats,
+    snapshot: Mutex<Snapshot>,
+    sim_time_bits: AtomicU64,
+    gate: Arc<SwitchGate>,
+    /// Watchdog parameters changed over the parameter service; picked up at
+    /// the next tick boundary.
+    watchdog_cfg: Mutex<WatchdogConfig>,
+    watchdog_dirty: AtomicBool,
+    started: AtomicBool,
+    shutdown: Arc<AtomicBool>,
+}
+
+impl Shared {
+    fn snapshot(&self, f: impl FnOnce(&mut Snapshot)) {
+        f(&mut self.snapshot.lock().unwrap_or_else(|e| e.into_inner()));
+    }
+}
+
+fn wall_now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
+}
+
+fn stamp_of(sim_time_s: f64) -> Time {
+    Time::from_secs_f64(sim_time_s).unwrap_or(Time::ZERO)
+}
+
+/// The tick loop and everything it owns.
+struct Sim {
+    cfg: SimConfig,
+    scenario: Scenario,
+    joint: &'static str,
+    sup: Supervisor,
+    shared: Arc<Shared>,
+    ep: Endpoints,
+    node: Node,
+    diag_events: smol::channel::Sender<()>,
+    limits: Limits,
+    last_state: TickOutput,
+    log: Vec<TickRecord>,
+    period: Duration,
+    /// The watchdog label last shown in diagnostics.
+    last_watchdog: Option<&'static str>,
+}
+
+/// Run the sim node until `--duration`, SIGINT or SIGTERM.
+pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
+    let scenario = Scenario::new(&cfg.scenario).context("scenario")?;
+    let joint = scenario.joint_name();
+
+    let shutdown = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
+    }
+
+    // A controller counts as alive for a switch if heard within the last 2 s.
+    let recent_ticks = (cfg.rate_hz * 2.0).ceil().max(10.0) as u64;
+    let gate = SwitchGate::new(recent_ticks);
+    let shared = Arc::new(Shared {
+        stats: Stats::default(),
+        snapshot: Mutex::new(Snapshot {
+            active: cfg.active.clone(),
+            ..Snapshot::default()
+        }),
+        sim_time_bits: AtomicU64::new(0),
+        gate: Arc::clone(&gate),
+        watchdog_cfg: Mutex::new(cfg.watchdog.clone()),
+        watchdog_dirty: AtomicBool::new(false),
+        started: AtomicBool::new(false),
+        shutdown: Arc::clone(&shutdown),
+    });
+
+    let ctx = msgs::ros_context().context("ROS context")?;
+    let mut opts = NodeOptions::new().enable_rosout(true);
+    for (name, value) in params::declared_parameters(&cfg, joint, scenario.plant()) {
+        opts = opts.declare_parameter(name, value);
+    }
+    let v_shared = Arc::clone(&shared);
+    let a_shared = Arc::clone(&shared);
+    let damping = Arc::new(Mutex::new(cfg.fallback_damping));
+    let opts = opts
+        .parameter_validator(Box::new(move |n, v| {
+            params::validate_param(&v_shared, n, v)
+        }))
+        .parameter_set_action(Box::new(move |n, v| {
+            params::apply_param(&a_shared, &damping, n, v)
+        }));
+    let mut node = ctx
+        .new_node(
+            NodeName::new("/", &cfg.node_name)
+                .map_err(|e| anyhow::anyhow!("bad node name '{}': {e:?}", cfg.node_name))?,
+            opts,
+        )
+        .map_err(|e| anyhow::anyhow!("creating node: {e}"))?;
+
+    let (ep, commands) = make_endpoints(&mut node, Duration::from_secs_f64(cfg.period_s()))?;
+    let (ctl_tx, ctl_rx) = smol::channel::bounded::<ControlRequest>(16);
+    start_services(&mut node, &cfg.node_name, ctl_tx)?;
+    let (diag_tx, diag_rx) = smol::channel::bounded::<()>(16);
+    diagnostics::start_diagnostics(&mut node, &cfg, joint, Arc::clone(&shared), diag_rx)?;
+
+    msgs::context::spawn_spinner(&mut node)?;
+    shared.started.store(true, Ordering::Release);
+
+    let period = Duration::from_secs_f64(cfg.period_s());
+    let log_capacity = if cfg.latency_log.is_some() {
+        cfg.duration_s
+            .map(|d| (d * cfg.rate_hz) as usize + 16)
+            .unwrap_or(1 << 20)
+            .min(1 << 24)
+    } else {
+        0
+    };
+    let sup = Supervisor::new(cfg.watchdog.clone(), gate, &cfg.active);
+    let limits = Limits {
+        max_torque_nm: cfg.max_torque_nm,
+        max_velocity_rad_s: cfg.max_velocity_rad_s,
+    };
+    let last_state = scenario.state();
+    let mut sim = Sim {
+        cfg,
+        scenario,
+        joint,
+        sup,
+        shared,
+        ep,
+        node,
+        diag_events: diag_tx,
+        limits,
+        last_state,
+        log: Vec::with_capacity(log_capacity),
+        period,
+        last_watchdog: None,
+    };
+    info!(
+        "sim '{}' up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
+        sim.cfg.node_name,
+        match sim.cfg.scenario_kind {
+            crate::config::ScenarioKind::Ankle => "ankle",
+            crate::config::ScenarioKind::FallingBody => "falling_body",
+        },
+        joint,
+        sim.cfg.mode.label(),
+        sim.cfg.rate_hz,
+        sim.cfg.substeps,
+        sim.cfg.active
+    );
+    info!("plant: {:?}", sim.scenario.plant());
+    sim.publish_active();
+    let result = sim.run_loop(&ctl_rx, &commands);
+    sim.write_log()?;
+    let s = &sim.shared.stats;
+    info!(
+        "sim stopped after {} ticks: {} overruns, {} stale, {} fallback, {} rejected",
+        get(&s.ticks),
+        get(&s.overruns),
+        get(&s.stale_ticks),
+        get(&s.fallback_ticks),
+        s.rejected_total()
+    );
+    result
+}
+
+impl Sim {
+    fn note_decision(&mut self, d: &Decision) {
+        let s = &self.shared.stats;
+        match d.source {
+            Source::Active => {}
+            Source::Held => inc(&s.stale_ticks),
+            Source::Fallback => inc(&s.fallback_ticks),
+        }
+        let label = d.watchdog.label();
+        // Compared locally: the snapshot mutex is taken only on a change.
+        let changed = self.last_watchdog != Some(label);
+        self.last_watchdog = Some(label);
+        if d.became_lost {
+            inc(&s.lost_events);
+            let fb = self.cfg.fallback_name.clone();
+            error!(
+                "active controller '{}' lost after {} stale ticks: applying fallback '{}'",
+                self.sup.active(),
+                self.sup.config().command_timeout_ticks,
+                fb
+            );
+            let active = self.sup.active().to_owned();
+            self.shared.snapshot(|snap| {
+                snap.lost_controller = Some(active.clone());
+                snap.last_event = format!("lost {active}");
+            });
+        }
+        if d.recovered {
+            info!("active controller '{}' is back", self.sup.active());
+            let active = self.sup.active().to_owned();
+            self.shared.snapshot(|snap| {
+                snap.lost_controller = None;
+                snap.last_event = format!("recovered {active}");
+            });
+        }
+        if changed {
+            self.shared
+                .snapshot(|snap| snap.watchdog = label.to_owned());
+            // Watchdog transitions are published at once, not at the next 1 Hz.
+            let _ = self.diag_events.try_send(());
+        }
+    }
+
+    fn begin_tick(&mut self) {
+        if self.shared.watchdog_dirty.swap(false, Ordering::Acquire) {
+            let cfg = self
+                .shared
+                .watchdog_cfg
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .clone();
+            self.sup.set_config(cfg);
+        }
+        let stamp_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
+        if let Some(ev) = self.sup.begin_tick(stamp_ns) {
+            inc(&self.shared.stats.switches);
+            info!(
+                "active controller: '{}' -> '{}'{} at t = {:.6} s",
+                ev.from,
+                ev.to,
+                if ev.failover { " (failover)" } else { "" },
+                self.last_state.sim_time_s
+            );
+            self.publish_active();
+            let to = ev.to.clone();
+            self.shared.snapshot(|snap| {
+                snap.active = to.clone();
+                snap.last_event = format!(
+                    "{} {} -> {}",
+                    if ev.failover { "failover" } else { "switch" },
+                    ev.from,
+                    to
+                );
+            });
+            if ev.failover {
+                // Keep the parameter truthful; the set action re-queues the
+                // same name, which the supervisor ignores.
+                if let Err(e) = self
+                    .node
+                    .set_parameter("active_controller", ParameterValue::String(ev.to.clone()))
+                {
+                    warn!("could not update parameter active_controller: {e}");
+                }
+            }
+            let _ = self.diag_events.try_send(());
+        }
+    }
+
+    /// Apply the decision and step ODE by one control period.
+    fn step_physics(&mut self, decision: &Decision) {
+        let tick = self.last_state.tick;
+        let impulse = self.collect_impulses(tick);
+        let input = TickInput {
+            actuation: decision.actuation,
+            impulse_torque_nm: impulse,
+        };
+        match self.scenario.tick(&input) {
+            Ok(out) => self.last_state = out,
+            Err(e) => {
+                // Validation upstream makes this unreachable in practice; if it
+                // happens the world is untouched, so step with zero torque.
+                warn!("tick refused ({e}); stepping with zero torque");
+                let safe = TickInput {
+                    actuation: Actuation::Torque { torque_nm: 0.0 },
+                    impulse_torque_nm: [0.0; 3],
+                };
+                match self.scenario.tick(&safe) {
+                    Ok(out) => self.last_state = out,
+                    Err(e) => error!("zero-torque tick refused too: {e}"),
+                }
+            }
+        }
+        inc(&self.shared.stats.ticks);
+        self.shared
+            .sim_time_bits
+            .store(self.last_state.sim_time_s.to_bits(), Ordering::Relaxed);
+    }
+
+    fn done(&self) -> bool {
+        if self.shared.shutdown.load(Ordering::Relaxed) {
+            return true;
+        }
+        match self.cfg.duration_s {
+            Some(d) => self.last_state.sim_time_s >= d - 1e-9,
+            None => false,
+        }
+    }
+
+    /// One whole tick: boundary, publish, wait, decide, step.
+    fn one_tick(
+        &mut self,
+        commands: &Subscription<JointState>,
+        stream: &mut impl CommandStream,
+        wait_until: Instant,
+        retry: Option<Duration>,
+        lateness: Duration,
+    ) -> Waited {
+        self.begin_tick();
+        self.publish_state();
+        let published = Instant::now();
+        let waited = self.wait_for_command(stream, wait_until, retry);
+        if let Waited::Shutdown = waited {
+            return waited;
+        }
+        let latency = matches!(waited, Waited::Got).then(|| published.elapsed());
+        let decision = self.sup.decide(self.last_state.omega_rad_s);
+        self.note_decision(&decision);
+        let tick = self.last_state.tick;
+        self.step_physics(&decision);
+        self.drain_commands(commands);
+        self.record(tick, latency, lateness, &decision);
+        waited
+    }
+
+    fn run_loop(
+        &mut self,
+        ctl: &smol::channel::Receiver<ControlRequest>,
+        commands: &Subscription<JointState>,
+    ) -> anyhow::Result<()> {
+        self.wait_for_subscribers()?;
+        if let Err(e) = crate::timing::set_main_thread_timer_slack_ns(self.cfg.timer_slack_ns) {
+            warn!("could not set the tick thread's timer slack: {e}");
+        }
+        let spin = Duration::from_micros(self.cfg.busy_wait_us);
+        let stream = commands.async_stream();
+        let mut stream = std::pin::pin!(stream);
+        let mut paused = false;
+        match self.cfg.mode {
+            Mode::Realtime => self.run_realtime(ctl, commands, &mut stream, &mut paused, spin),
+            Mode::Lockstep => self.run_lockstep(ctl, commands, &mut stream, &mut paused),
+        }
+    }
+
+    /// `--wait-subscribers N`: hold the first tick until N readers matched.
+    fn wait_for_subscribers(&self) -> anyhow::Result<()> {
+        let want = self.cfg.wait_subscribers as usize;
+        if want == 0 {
+            return Ok(());
+        }
+        let start = Instant::now();
+        let limit = Duration::from_secs_f64(self.cfg.start_timeout_s);
+        loop {
+            let n = self.ep.states.get_subscription_count(&self.node);
+            if n >= want {
+                info!(
+                    "{n} subscribers on /joint_states after {:.3} s",
+                    start.elapsed().as_secs_f64()
+                );
+                return Ok(());
+            }
+            if self.shared.shutdown.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            if start.elapsed() > limit {
+                bail!(
+                    "only {n} of {want} subscribers on /joint_states after {} s (--wait-subscribers)",
+                    self.cfg.start_timeout_s
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
