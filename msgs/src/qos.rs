@@ -59,6 +59,20 @@ pub const fn command() -> QosProfile {
     reliable_volatile_10()
 }
 
+/// Depth of the sim's `/joint_command` reader history. Keep-last depth is
+/// local to the reader (it does not take part in matching), and one
+/// instance holds every sender's commands: at 10, a burst of a few dozen
+/// samples from anyone would evict the active controller's command before
+/// the tick reads it. Samples are small and the tick drains them every
+/// period, so a deep history costs little.
+pub const COMMAND_READER_DEPTH: usize = 1000;
+
+/// The sim's `/joint_command` reader: [`command`] with a deeper local history
+/// ([`COMMAND_READER_DEPTH`]); matches exactly what [`command`] matches.
+pub const fn command_reader() -> QosProfile {
+    base(RELIABLE, Durability::Volatile, COMMAND_READER_DEPTH)
+}
+
 /// `/impulse`: reliable, volatile, keep last 10.
 pub const fn impulse() -> QosProfile {
     reliable_volatile_10()

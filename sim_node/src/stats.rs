@@ -132,10 +132,16 @@ pub enum Reject {
     Duplicate,
     /// The active controller's command for a tick, after its deadline.
     Late,
+    /// A command answering another sim instance's state.
+    OtherSim,
+    /// A command naming no sim instance while another sim publishes states.
+    AmbiguousSource,
+    /// An impulse whose frame_id is too long or has control characters.
+    BadFrameId,
 }
 
 impl Reject {
-    pub const ALL: [Reject; 10] = [
+    pub const ALL: [Reject; 13] = [
         Reject::Undecodable,
         Reject::BadLength,
         Reject::NonFinite,
@@ -146,6 +152,9 @@ impl Reject {
         Reject::WrongStamp,
         Reject::Duplicate,
         Reject::Late,
+        Reject::OtherSim,
+        Reject::AmbiguousSource,
+        Reject::BadFrameId,
     ];
 
     pub fn label(&self) -> &'static str {
@@ -160,6 +169,9 @@ impl Reject {
             Reject::WrongStamp => "wrong_stamp",
             Reject::Duplicate => "duplicate",
             Reject::Late => "late",
+            Reject::OtherSim => "other_sim",
+            Reject::AmbiguousSource => "ambiguous_source",
+            Reject::BadFrameId => "bad_frame_id",
         }
     }
 }
@@ -181,8 +193,8 @@ pub struct Stats {
     pub publish_failures: AtomicU64,
     /// Worst lateness of a tick start against its grid time, µs.
     pub max_tick_lateness_us: AtomicU64,
-    rejected_commands: [AtomicU64; 10],
-    rejected_impulses: [AtomicU64; 10],
+    rejected_commands: [AtomicU64; Reject::ALL.len()],
+    rejected_impulses: [AtomicU64; Reject::ALL.len()],
     pub command_latency: LatencyHistogram,
     pub tick_jitter: LatencyHistogram,
 }

@@ -2,19 +2,58 @@
 //! message is either turned into a typed command or rejected with a
 //! [`Reject`] reason that is counted in `/diagnostics`. Nothing unvalidated
 //! reaches the physics.
+//!
+//! A command's `header.frame_id` names its sender and, optionally, the sim
+//! instance whose state it answers: `<controller>` or
+//! `<controller>@<instance>` (`@` cannot occur in a ROS name). The sim's
+//! instance is the `header.frame_id` of its `/joint_states`.
+
+mod decode;
+
+pub use decode::{DecodeLimits, JointStateSeed, Overflow, OverflowCell, WrenchStampedSeed};
 
 use msgs::{JointState, WrenchStamped};
 use sim_core::Actuation;
 
 use crate::stats::Reject;
 
-/// Longest accepted controller name (frame_id); longer ones are garbage.
+/// Longest accepted controller name (the part of a command's frame_id
+/// before `@`); longer ones are garbage.
 pub const MAX_SOURCE_LEN: usize = 128;
+
+/// What one `/joint_command` or `/impulse` sample may hold before it is
+/// refused undecoded: a one-joint command needs one element per sequence
+/// and a frame_id of a controller name plus a sim instance.
+pub const DECODE_LIMITS: DecodeLimits = DecodeLimits {
+    max_elements: 64,
+    max_string_bytes: 256,
+};
+
+/// Separates the controller name from the sim instance in a command's frame_id.
+pub const INSTANCE_SEPARATOR: char = '@';
+
+/// Split a command's frame_id into the controller name and the sim instance
+/// it answers, if it names one.
+pub fn split_source(frame_id: &str) -> (&str, Option<&str>) {
+    match frame_id.split_once(INSTANCE_SEPARATOR) {
+        Some((name, instance)) => (name, Some(instance)),
+        None => (frame_id, None),
+    }
+}
+
+/// Which sim is validating: its instance, and whether it knows of another
+/// publisher of its state topic (then a command naming no instance is
+/// ambiguous).
+#[derive(Clone, Copy, Debug)]
+pub struct Origin<'a> {
+    pub instance: &'a str,
+    pub other_sims: bool,
+}
 
 /// A command that passed validation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValidCommand<'a> {
-    /// The sending controller (header.frame_id).
+    /// The sending controller (header.frame_id up to any `@`).
     pub source: &'a str,
     /// header.stamp in ns: the stamp of the state it answers.
     pub stamp_ns: i64,
@@ -40,18 +79,26 @@ fn finite_in(v: f64, max: f64) -> Result<f64, Reject> {
 
 /// Check a `/joint_command` message against the contract:
 /// `name = [joint]`, `position = []`, and either `effort = [τ]` with
-/// `velocity = []` (torque) or `velocity = [v]`, `effort = [max τ ≥ 0]` (motor).
+/// `velocity = []` (torque) or `velocity = [v]`, `effort = [max τ ≥ 0]` (motor);
+/// answering `origin`'s state: naming its instance, or naming none while
+/// `origin` knows of no other sim.
 pub fn validate_command<'a>(
     msg: &'a JointState,
     joint: &str,
     limits: Limits,
+    origin: Origin<'_>,
 ) -> Result<ValidCommand<'a>, Reject> {
-    let source = msg.header.frame_id.as_str();
+    let (source, instance) = split_source(&msg.header.frame_id);
     if source.is_empty() {
         return Err(Reject::NoSource);
     }
     if source.len() > MAX_SOURCE_LEN || source.chars().any(char::is_control) {
         return Err(Reject::NoSource);
+    }
+    match instance {
+        Some(i) if i != origin.instance => return Err(Reject::OtherSim),
+        None if origin.other_sims => return Err(Reject::AmbiguousSource),
+        _ => {}
     }
     if !msg.header.stamp.is_valid() {
         return Err(Reject::WrongStamp);
@@ -88,15 +135,20 @@ pub fn validate_command<'a>(
 
 /// Check an `/impulse` message: finite torque within the limit, zero force
 /// (a force would need a point of application the contract does not carry),
-/// and a plausible stamp: zero ("now"), within ±1 s of sim time, or within
+/// a plausible stamp: zero ("now"), within ±1 s of sim time, or within
 /// ±1 s of the wall clock (a publisher stamping with `get_clock().now()`
-/// without sim time). Returns the world-frame torque vector, N·m.
+/// without sim time), and a frame_id bounded as a command's is, without
+/// control characters. Returns the world-frame torque vector, N·m.
 pub fn validate_impulse(
     msg: &WrenchStamped,
     sim_time_ns: i64,
     wall_time_ns: i64,
     max_torque_nm: f64,
 ) -> Result<[f64; 3], Reject> {
+    let frame = &msg.header.frame_id;
+    if frame.len() > DECODE_LIMITS.max_string_bytes || frame.chars().any(char::is_control) {
+        return Err(Reject::BadFrameId);
+    }
     let t = msg.wrench.torque;
     let f = msg.wrench.force;
     for v in [t.x, t.y, t.z, f.x, f.y, f.z] {
@@ -132,6 +184,10 @@ mod tests {
         max_torque_nm: 100.0,
         max_velocity_rad_s: 50.0,
     };
+    const ALONE: Origin = Origin {
+        instance: "sim#0123abcd",
+        other_sims: false,
+    };
 
     fn cmd(frame: &str, name: &[&str], vel: &[f64], eff: &[f64]) -> JointState {
         JointState {
@@ -146,13 +202,13 @@ mod tests {
     #[test]
     fn accepts_torque_and_motor_commands() {
         let m = cmd("lqr", &["ankle"], &[], &[2.5]);
-        let c = validate_command(&m, "ankle", LIM).unwrap();
+        let c = validate_command(&m, "ankle", LIM, ALONE).unwrap();
         assert_eq!(c.source, "lqr");
         assert_eq!(c.stamp_ns, 1_000_000_005);
         assert_eq!(c.actuation, Actuation::Torque { torque_nm: 2.5 });
         let m = cmd("servo", &["ankle"], &[0.3], &[10.0]);
         assert_eq!(
-            validate_command(&m, "ankle", LIM).unwrap().actuation,
+            validate_command(&m, "ankle", LIM, ALONE).unwrap().actuation,
             Actuation::Motor {
                 velocity_rad_s: 0.3,
                 max_torque_nm: 10.0
@@ -187,14 +243,58 @@ mod tests {
             (cmd("c", &["ankle"], &[1.0], &[-1.0]), Reject::OutOfRange),
         ];
         for (m, want) in cases {
-            assert_eq!(validate_command(&m, "ankle", LIM), Err(want), "{m:?}");
+            assert_eq!(
+                validate_command(&m, "ankle", LIM, ALONE),
+                Err(want),
+                "{m:?}"
+            );
         }
         let mut m = cmd("c", &["ankle"], &[], &[1.0]);
         m.position = vec![0.0];
-        assert_eq!(validate_command(&m, "ankle", LIM), Err(Reject::BadLength));
+        assert_eq!(
+            validate_command(&m, "ankle", LIM, ALONE),
+            Err(Reject::BadLength)
+        );
         m.position.clear();
         m.header.stamp.nanosec = 2_000_000_000;
-        assert_eq!(validate_command(&m, "ankle", LIM), Err(Reject::WrongStamp));
+        assert_eq!(
+            validate_command(&m, "ankle", LIM, ALONE),
+            Err(Reject::WrongStamp)
+        );
+    }
+
+    #[test]
+    fn a_command_answers_this_sim_or_no_named_one_while_alone() {
+        let shared = Origin {
+            other_sims: true,
+            ..ALONE
+        };
+        let m = cmd("lqr@sim#0123abcd", &["ankle"], &[], &[2.5]);
+        for origin in [ALONE, shared] {
+            assert_eq!(
+                validate_command(&m, "ankle", LIM, origin).unwrap().source,
+                "lqr"
+            );
+        }
+        let m = cmd("lqr@sim#ffffffff", &["ankle"], &[], &[2.5]);
+        for origin in [ALONE, shared] {
+            assert_eq!(
+                validate_command(&m, "ankle", LIM, origin),
+                Err(Reject::OtherSim)
+            );
+        }
+        let m = cmd("lqr", &["ankle"], &[], &[2.5]);
+        assert!(validate_command(&m, "ankle", LIM, ALONE).is_ok());
+        assert_eq!(
+            validate_command(&m, "ankle", LIM, shared),
+            Err(Reject::AmbiguousSource)
+        );
+        let m = cmd("@sim#0123abcd", &["ankle"], &[], &[2.5]);
+        assert_eq!(
+            validate_command(&m, "ankle", LIM, ALONE),
+            Err(Reject::NoSource)
+        );
+        assert_eq!(split_source("a@b@c"), ("a", Some("b@c")));
     }
 
     fn imp(tx: f64, fx: f64, sec: i32) -> WrenchStamped {
@@ -233,5 +333,19 @@ mod tests {
             validate_impulse(&imp(1.0, 0.0, 99_999), sim, wall, 100.0),
             Err(Reject::WrongStamp)
         );
+        for frame in [
+            "x".repeat(DECODE_LIMITS.max_string_bytes + 1),
+            "a\nb".into(),
+        ] {
+            let mut m = imp(1.0, 0.0, 0);
+            m.header.frame_id = frame;
+            assert_eq!(
+                validate_impulse(&m, sim, wall, 100.0),
+                Err(Reject::BadFrameId)
+            );
+        }
+        let mut m = imp(1.0, 0.0, 0);
+        m.header.frame_id = String::new();
+        assert!(validate_impulse(&m, sim, wall, 100.0).is_ok());
     }
 }

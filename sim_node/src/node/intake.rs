@@ -1,17 +1,24 @@
 //! The receive path: waiting for the active command, draining what is
 //! queued on `/joint_command`, and collecting impulses for a tick.
+//!
+//! Samples are decoded on the tick thread, so they are decoded with the
+//! bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`] costs a
+//! few elements' decoding, is counted under the reason its oversized field
+//! earns, and never allocates its full size.
 
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use futures::{future::Either, StreamExt};
-use msgs::JointState;
+use msgs::{topics, JointState};
 use ros2_client::Subscription;
+use tracing::{error, info};
 
+use super::sources::Episode;
 use super::{stamp_of, wall_now_ns, Sim};
 use crate::schedule;
 use crate::stats::{inc, Reject};
-use crate::wire;
+use crate::wire::{self, JointStateSeed, OverflowCell, WrenchStampedSeed};
 
 /// The async stream of `/joint_command` samples.
 pub(super) trait CommandStream:
@@ -22,6 +29,38 @@ impl<T> CommandStream for T where
     T: futures::Stream<Item = ros2_client::ReadResult<(JointState, ros2_client::MessageInfo)>>
         + Unpin
 {
+}
+
+/// The seeds the tick loop decodes its samples with; the cells say which
+/// bound a refused sample broke.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Seeds {
+    command: OverflowCell,
+    impulse: OverflowCell,
+}
+
+impl Seeds {
+    pub(super) fn command(&self) -> JointStateSeed {
+        JointStateSeed {
+            limits: wire::DECODE_LIMITS,
+            overflow: self.command.clone(),
+        }
+    }
+
+    fn impulse(&self) -> WrenchStampedSeed {
+        WrenchStampedSeed {
+            limits: wire::DECODE_LIMITS,
+            overflow: self.impulse.clone(),
+        }
+    }
+}
+
+/// The `/joint_command` stream of the tick loop, decoded within bounds.
+pub(super) fn command_stream<'a>(
+    commands: &'a Subscription<JointState>,
+    seeds: &Seeds,
+) -> impl CommandStream + 'a {
+    Box::pin(commands.async_stream_seed(seeds.command()))
 }
 
 /// Outcome of waiting for the active command.
@@ -35,7 +74,18 @@ impl Sim {
     /// Validate one decoded command and hand it to the supervisor.
     fn handle_command(&mut self, msg: &JointState) {
         let s = &self.shared.stats;
-        match wire::validate_command(msg, self.joint, self.limits) {
+        let others = &self.shared.other_sims;
+        let origin = wire::Origin {
+            instance: others.instance(),
+            other_sims: others.present(),
+        };
+        match wire::validate_command(msg, self.joint, self.limits, origin) {
+            Err(Reject::OtherSim) => {
+                s.reject_command(Reject::OtherSim);
+                if let (_, Some(i)) = wire::split_source(&msg.header.frame_id) {
+                    others.foreign_command(i, Instant::now());
+                }
+            }
             Err(r) => s.reject_command(r),
             Ok(c) => match self.sup.offer(c.source, c.stamp_ns, c.actuation) {
                 crate::supervisor::Offer::Accepted => inc(&s.applied_commands),
@@ -82,7 +132,7 @@ impl Sim {
             match got {
                 Either::Left((Some(Ok((msg, _info))), _)) => self.handle_command(&msg),
                 Either::Left((Some(Err(e)), _)) => {
-                    self.shared.stats.reject_command(Reject::Undecodable);
+                    self.reject_undecodable_command();
                     tracing::debug!("undecodable /joint_command sample: {e:?}");
                 }
                 Either::Left((None, _)) => return Waited::Timeout,
@@ -103,11 +153,51 @@ impl Sim {
     /// standby traffic never piles up (bounded per tick).
     pub(super) fn drain_commands(&mut self, commands: &Subscription<JointState>) {
         for _ in 0..256 {
-            match commands.take() {
+            match commands.take_seed(self.seeds.command()) {
                 Ok(Some((msg, _))) => self.handle_command(&msg),
                 Ok(None) => break,
-                Err(_) => self.shared.stats.reject_command(Reject::Undecodable),
+                Err(_) => self.reject_undecodable_command(),
             }
+        }
+    }
+
+    /// Count a command the bounded decoder refused, under the reason of the
+    /// bound it broke (undecodable if it broke none: malformed CDR).
+    fn reject_undecodable_command(&self) {
+        let r = self
+            .seeds
+            .command
+            .take()
+            .map_or(Reject::Undecodable, wire::Overflow::reject_command);
+        self.shared.stats.reject_command(r);
+    }
+
+    /// Between ticks: ask discovery for other writers of the state topic
+    /// (at most every few hundred ms) and report a change of episode once.
+    pub(super) fn watch_other_sims(&mut self) {
+        let now = Instant::now();
+        let others = &self.shared.other_sims;
+        if !others.poll_due(now) {
+            return;
+        }
+        // Discovery lists this sim's own writer too.
+        let n = self
+            .node
+            .publisher_count(topics::JOINT_STATES)
+            .saturating_sub(1);
+        match others.update(n, now) {
+            Some(Episode::Began) => {
+                error!(
+                    "another sim on this domain: {}; commands naming no instance are refused",
+                    others.describe()
+                );
+                let _ = self.diag_events.try_send(());
+            }
+            Some(Episode::Ended) => {
+                info!("no other sim on this domain any more");
+                let _ = self.diag_events.try_send(());
+            }
+            None => {}
         }
     }
 
@@ -117,7 +207,7 @@ impl Sim {
         let sim_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
         let wall_ns = wall_now_ns();
         for _ in 0..256 {
-            match self.ep.impulses.take() {
+            match self.ep.impulses.take_seed(self.seeds.impulse()) {
                 Ok(Some((msg, _))) => {
                     match wire::validate_impulse(&msg, sim_ns, wall_ns, self.cfg.max_torque_nm) {
                         Ok(t) => {
@@ -130,7 +220,14 @@ impl Sim {
                     }
                 }
                 Ok(None) => break,
-                Err(_) => self.shared.stats.reject_impulse(Reject::Undecodable),
+                Err(_) => {
+                    let r = self
+                        .seeds
+                        .impulse
+                        .take()
+                        .map_or(Reject::Undecodable, wire::Overflow::reject_impulse);
+                    self.shared.stats.reject_impulse(r);
+                }
             }
         }
         let scheduled = schedule::torque_at_tick(&self.cfg.impulses, tick, self.cfg.period_s());
