@@ -145,12 +145,13 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
         level: DiagnosticStatus::OK,
         name: format!("{}: impulses", cfg.node_name),
         message: format!("{} applied", get(&s.impulses_applied)),
-        hardware_id: hw,
+        hardware_id: hw.clone(),
         values: imp_values,
     };
+    let instance = sh.other_sims.status(&cfg.node_name, &hw);
     DiagnosticArray {
         header: Header::new(stamp_of(sim_time), ""),
-        status: vec![loop_status, commands, watchdog, impulses],
+        status: vec![loop_status, commands, watchdog, impulses, instance],
     }
 }
 

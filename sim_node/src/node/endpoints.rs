@@ -53,7 +53,7 @@ pub(super) fn make_endpoints(
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let t = topic::<JointState>(node, topics::JOINT_COMMAND, &qos::command())?;
     let commands: Subscription<JointState> = node
-        .create_subscription(&t, Some(qos::command()))
+        .create_subscription(&t, Some(qos::command_reader()))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let t = topic::<WrenchStamped>(node, topics::IMPULSE, &qos::impulse())?;
     let impulses = node
@@ -90,7 +90,7 @@ impl Sim {
         let st = &self.last_state;
         let stamp = stamp_of(st.sim_time_s);
         let msg = JointState::single(
-            Header::new(stamp, ""),
+            Header::new(stamp, self.shared.other_sims.instance()),
             self.joint,
             st.theta_rad,
             st.omega_rad_s,

@@ -18,6 +18,7 @@ mod lockstep;
 mod params;
 mod realtime;
 mod services;
+mod sources;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -61,6 +62,8 @@ struct Shared {
     watchdog_dirty: AtomicBool,
     started: AtomicBool,
     shutdown: Arc<AtomicBool>,
+    /// This sim's instance and the other sims it sees.
+    other_sims: sources::OtherSims,
 }
 
 impl Shared {
@@ -96,6 +99,7 @@ struct Sim {
     period: Duration,
     /// The watchdog label last shown in diagnostics.
     last_watchdog: Option<&'static str>,
+    seeds: intake::Seeds,
 }
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
@@ -123,6 +127,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         watchdog_dirty: AtomicBool::new(false),
         started: AtomicBool::new(false),
         shutdown: Arc::clone(&shutdown),
+        other_sims: sources::OtherSims::new(sources::new_instance(&cfg.node_name)),
     });
 
     let ctx = msgs::ros_context().context("ROS context")?;
@@ -186,10 +191,12 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         log: Vec::with_capacity(log_capacity),
         period,
         last_watchdog: None,
+        seeds: intake::Seeds::default(),
     };
     info!(
-        "sim '{}' up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
+        "sim '{}' (instance '{}') up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
         sim.cfg.node_name,
+        sim.shared.other_sims.instance(),
         match sim.cfg.scenario_kind {
             crate::config::ScenarioKind::Ankle => "ankle",
             crate::config::ScenarioKind::FallingBody => "falling_body",
@@ -366,6 +373,7 @@ impl Sim {
         let tick = self.last_state.tick;
         self.step_physics(&decision);
         self.drain_commands(commands);
+        self.watch_other_sims();
         self.record(tick, latency, lateness, &decision);
         waited
     }
@@ -380,7 +388,7 @@ impl Sim {
             warn!("could not set the tick thread's timer slack: {e}");
         }
         let spin = Duration::from_micros(self.cfg.busy_wait_us);
-        let stream = commands.async_stream();
+        let stream = intake::command_stream(commands, &self.seeds);
         let mut stream = std::pin::pin!(stream);
         let mut paused = false;
         match self.cfg.mode {
