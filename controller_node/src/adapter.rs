@@ -38,9 +38,9 @@ pub fn state_from_msg(msg: &JointState, joint: Option<&str>) -> Result<State, St
 }
 
 /// The `/joint_command` answering `state_msg`: same stamp, same joint name,
-/// frame_id = this controller's name.
-pub fn command_msg(state_msg: &JointState, controller: &str, cmd: Command) -> JointState {
-    let header = Header::new(state_msg.header.stamp, controller);
+/// the given frame_id (see [`crate::state_guard::command_frame_id`]).
+pub fn command_msg(state_msg: &JointState, frame_id: &str, cmd: Command) -> JointState {
+    let header = Header::new(state_msg.header.stamp, frame_id);
     let joint = state_msg.name.first().cloned().unwrap_or_default();
     match cmd {
         Command::Torque { torque_nm } => JointState::torque_command(header, joint, torque_nm),

@@ -20,6 +20,7 @@ use tracing::{info, warn};
 
 use crate::adapter::{command_msg, state_from_msg};
 use crate::config::{apply_parameter, declared, ControllerConfig};
+use crate::state_guard::{command_frame_id, Admit, StateGuard};
 
 /// A reconfigured law waiting to be swapped in, plus the params it came from.
 #[derive(Default)]
@@ -39,6 +40,8 @@ struct Counters {
     states: AtomicU64,
     commands: AtomicU64,
     rejected_states: AtomicU64,
+    /// States of another sim instance while the followed one is alive.
+    refused_states: AtomicU64,
     law_errors: AtomicU64,
 }
 
@@ -147,6 +150,14 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     let mut last_state = State::default();
     let name = cfg.name.clone();
     let joint = cfg.joint.clone();
+    // Follow a new sim instance after 10 periods without the followed one.
+    let mut guard = StateGuard::new(Duration::from_secs_f64(
+        10.0 * shared
+            .params
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .period_s,
+    ));
 
     smol::block_on(async {
         let mut state_stream = std::pin::pin!(states.async_stream());
@@ -176,6 +187,30 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             }
                         }
                     }
+                    match guard.admit(&msg.header.frame_id, std::time::Instant::now()) {
+                        Admit::Answer => {}
+                        Admit::Follow { from } => match from {
+                            None => info!("following sim instance '{}'", msg.header.frame_id),
+                            Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.header.frame_id),
+                        },
+                        Admit::Refuse { first } => {
+                            counters.refused_states.fetch_add(1, Ordering::Relaxed);
+                            if first {
+                                warn!(
+                                    "another sim on this domain: refusing states of instance '{}' while following '{}'",
+                                    msg.header.frame_id,
+                                    guard.followed().unwrap_or_default()
+                                );
+                            }
+                            continue;
+                        }
+                        Admit::Malformed => {
+                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
+                                warn!("state rejected (malformed frame_id): not answered");
+                            }
+                            continue;
+                        }
+                    }
                     let state = match state_from_msg(&msg, joint.as_deref()) {
                         Ok(s) => s,
                         Err(r) => {
@@ -188,7 +223,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     last_state = state;
                     match controller.update(&state) {
                         Ok(cmd) => {
-                            if let Err(e) = commands.publish(command_msg(&msg, &name, cmd)) {
+                            if let Err(e) = commands.publish(command_msg(&msg, &command_frame_id(&name, &msg.header.frame_id), cmd)) {
                                 warn!("publishing /joint_command failed: {e:?}");
                             } else {
                                 counters.commands.fetch_add(1, Ordering::Relaxed);
@@ -223,11 +258,12 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         }
     });
     info!(
-        "controller '{}' stopped: {} states, {} commands, {} states rejected, {} law errors",
+        "controller '{}' stopped: {} states, {} commands, {} states rejected, {} of another sim refused, {} law errors",
         cfg.name,
         counters.states.load(Ordering::Relaxed),
         counters.commands.load(Ordering::Relaxed),
         counters.rejected_states.load(Ordering::Relaxed),
+        counters.refused_states.load(Ordering::Relaxed),
         counters.law_errors.load(Ordering::Relaxed)
     );
     drop(node);
