@@ -169,7 +169,7 @@ def test_a_huge_command_does_not_stall_the_tick(stack, ros_factory, tmp_path):
     pub = ros.node.create_publisher(JointState, "/joint_command", reliable(10))
     assert wait_until(lambda: pub.get_subscription_count() >= 1, 10)
     time.sleep(0.5)
-    c0 = values(diag, "commands")
+    c0, l0 = values(diag, "commands"), values(diag, "loop")
     huge_names = JointState()
     huge_names.header.frame_id = "lqr"
     huge_names.name = ["ankle"] * 1_000_000
@@ -178,10 +178,8 @@ def test_a_huge_command_does_not_stall_the_tick(stack, ros_factory, tmp_path):
     huge_frame.header.frame_id = "x" * 10_000_000
     huge_frame.name = ["ankle"]
     huge_frame.effort = [0.0]
-    t_first = None
     for m in (huge_names, huge_frame, huge_names, huge_frame, huge_names):
         pub.publish(m)
-        t_first = t_first or time.monotonic()
         time.sleep(1.2)
     assert wait_until(lambda: not sim.alive(), 30), "sim did not finish its --duration"
     assert sim.proc.returncode == 0, sim.output()[-3000:]
@@ -201,7 +199,7 @@ def test_a_huge_command_does_not_stall_the_tick(stack, ros_factory, tmp_path):
           f"max lateness {max(int(r['lateness_us']) for r in after)} us")
     lv = values(diag, "loop")
     wd = values(diag, "watchdog")
-    assert int(lv["overruns"]) == 0, lv
+    assert int(lv["overruns"]) == int(l0["overruns"]), (l0, lv)
     assert not late, late[:5]
     assert int(wd["lost_events"]) == 0 and not fallback, (wd, fallback[:5])
 

@@ -291,9 +291,9 @@ mod tests {
     };
 
     /// Decode header-prefixed CDR bytes with a seed, the way the subscriber does.
-    fn decode_with<S>(seed: S, bytes: &[u8]) -> Result<S::Value, String>
+    fn decode_with<S, T>(seed: S, bytes: &[u8]) -> Result<T, String>
     where
-        S: for<'de> DeserializeSeed<'de>,
+        S: for<'de> DeserializeSeed<'de, Value = T>,
     {
         use ros2_client::dds::rustdds::serialization as ser;
         ser::deserialize_from_cdr_with_decoder_and_rep_id(
