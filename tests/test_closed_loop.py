@@ -17,10 +17,15 @@ from harness import diag_status, diag_values, level, wait_until
 PERIOD = 1.0 / 30.0
 
 
+def controller_of(cmd) -> str:
+    """The sending controller of a command (frame_id `<name>` or `<name>@<sim instance>`)."""
+    return cmd.header.frame_id.split("@")[0]
+
+
 def wait_commands_from(ros, names, timeout=15.0):
     cmds = ros.record("/joint_command")
-    ok = wait_until(lambda: set(names) <= {m.header.frame_id for m in cmds.msgs()}, timeout)
-    assert ok, f"no commands from {set(names) - {m.header.frame_id for m in cmds.msgs()}}"
+    ok = wait_until(lambda: set(names) <= {controller_of(m) for m in cmds.msgs()}, timeout)
+    assert ok, f"no commands from {set(names) - {controller_of(m) for m in cmds.msgs()}}"
     return cmds
 
 
@@ -136,7 +141,7 @@ def test_feedback_holds_it_up_after_an_impulse(stack, ros, law):
 def commands_by_stamp(cmds):
     out: dict[tuple[str, int], float] = {}
     for m in cmds.msgs():
-        key = (m.header.frame_id, m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+        key = (controller_of(m), m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
         out[key] = m.effort[0]
     return out
 

@@ -116,7 +116,7 @@ def test_killing_the_active_controller_applies_the_fallback(stack, ros, mode):
     time.sleep(0.5)
     # Attribute the torques: last fresh lqr command, then held (same value),
     # then the zero-torque fallback within command_timeout_ticks + 1 ticks.
-    lqr_cmds = {ns(m): m.effort[0] for m in cmds.msgs() if m.header.frame_id == "lqr"}
+    lqr_cmds = {ns(m): m.effort[0] for m in cmds.msgs() if m.header.frame_id.split("@")[0] == "lqr"}
     seq = sorted({ns(m): m for m in states.msgs()}.items())
     last_fresh = max(k for k in lqr_cmds)
     after = [(k, m.effort[0]) for k, m in seq if k > last_fresh]
@@ -136,7 +136,7 @@ def test_failover_keeps_the_pendulum_up_and_restart_resumes(stack, ros):
     states = ros.record("/joint_states")
     active = ros.record("/active_controller")
     wait_in_charge(ros, "lqr")
-    assert wait_until(lambda: {m.header.frame_id for m in ros.record("/joint_command").msgs()} >= {"lqr", "gains"}, 10.0)
+    assert wait_until(lambda: {m.header.frame_id.split("@")[0] for m in ros.record("/joint_command").msgs()} >= {"lqr", "gains"}, 10.0)
     ros.wait_subscribers("/impulse")
     time.sleep(0.3)
     ros.impulse((0.0, 2.0, 0.0))

@@ -147,7 +147,7 @@ def test_sim_killed_and_restarted_controllers_resume_and_never_publish_nan(stack
         assert new_states and stamp_s(new_states[0]) < min(old_t, 4.0), "the new sim's time did not restart"
         new_stamps = {ns(m) for m in new_states}
         for name in ctls:
-            answered = {ns(s.msg) for s in cmds.snapshot() if s.t > t_restart and s.msg.header.frame_id == name}
+            answered = {ns(s.msg) for s in cmds.snapshot() if s.t > t_restart and s.msg.header.frame_id.split("@")[0] == name}
             assert len(answered & new_stamps) >= 0.8 * len(new_states), (
                 f"{name} answered {len(answered & new_stamps)}/{len(new_states)} of the new sim's states")
         srcs = law_sources(new_states[len(new_states) // 2:], k)
