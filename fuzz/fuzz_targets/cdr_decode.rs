@@ -19,11 +19,16 @@ use msgs::cdr::{decode, encode};
 use msgs::*;
 use serde::{de::DeserializeOwned, Serialize};
 use sim_core::Actuation;
-use sim_node::wire::{validate_command, validate_impulse, Limits, MAX_SOURCE_LEN};
+use sim_node::wire::{validate_command, validate_impulse, Limits, Origin, MAX_SOURCE_LEN};
 
 const LIMITS: Limits = Limits {
     max_torque_nm: 1000.0,
     max_velocity_rad_s: 1000.0,
+};
+
+const ORIGIN: Origin = Origin {
+    instance: "sim#00000000",
+    other_sims: false,
 };
 
 /// Decode; if it decodes, check the byte-level round trip.
@@ -38,7 +43,7 @@ fn roundtrip<T: Serialize + DeserializeOwned + 'static>(data: &[u8]) -> Option<T
 
 fn check_command(js: &JointState) {
     for joint in joints::ALL {
-        if let Ok(c) = validate_command(js, joint, LIMITS) {
+        if let Ok(c) = validate_command(js, joint, LIMITS, ORIGIN) {
             assert!(!c.source.is_empty() && c.source.len() <= MAX_SOURCE_LEN);
             assert!(!c.source.chars().any(char::is_control));
             assert_eq!(js.name.len(), 1);
