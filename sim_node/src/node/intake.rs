@@ -1,0 +1,243 @@
+//! The receive path: waiting for the active command, draining what is
+//! queued on `/joint_command`, and collecting impulses for a tick.
+//!
+//! Samples are decoded on the tick thread, so they are decoded with the
+//! bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`] costs a
+//! few elements' decoding, is counted under the reason its oversized field
+//! earns, and never allocates its full size.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use futures::{future::Either, StreamExt};
+use msgs::{topics, JointState};
+use ros2_client::Subscription;
+use tracing::{error, info};
+
+use super::sources::Episode;
+use super::{stamp_of, wall_now_ns, Sim};
+use crate::schedule;
+use crate::stats::{inc, Reject};
+use crate::wire::{self, JointStateSeed, OverflowCell, WrenchStampedSeed};
+
+/// The async stream of `/joint_command` samples.
+pub(super) trait CommandStream:
+    futures::Stream<Item = ros2_client::ReadResult<(JointState, ros2_client::MessageInfo)>> + Unpin
+{
+}
+impl<T> CommandStream for T where
+    T: futures::Stream<Item = ros2_client::ReadResult<(JointState, ros2_client::MessageInfo)>>
+        + Unpin
+{
+}
+
+/// The seeds the tick loop decodes its samples with; the cells say which
+/// bound a refused sample broke.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Seeds {
+    command: OverflowCell,
+    impulse: OverflowCell,
+}
+
+impl Seeds {
+    pub(super) fn command(&self) -> JointStateSeed {
+        JointStateSeed {
+            limits: wire::DECODE_LIMITS,
+            overflow: self.command.clone(),
+        }
+    }
+
+    fn impulse(&self) -> WrenchStampedSeed {
+        WrenchStampedSeed {
+            limits: wire::DECODE_LIMITS,
+            overflow: self.impulse.clone(),
+        }
+    }
+}
+
+/// The `/joint_command` stream of the tick loop, decoded within bounds.
+pub(super) fn command_stream<'a>(
+    commands: &'a Subscription<JointState>,
+    seeds: &Seeds,
+) -> impl CommandStream + 'a {
+    Box::pin(commands.async_stream_seed(seeds.command()))
+}
+
+/// Outcome of waiting for the active command.
+pub(super) enum Waited {
+    Got,
+    Timeout,
+    Shutdown,
+}
+
+impl Sim {
+    /// Validate one decoded command and hand it to the supervisor.
+    fn handle_command(&mut self, msg: &JointState) {
+        let s = &self.shared.stats;
+        let others = &self.shared.other_sims;
+        let origin = wire::Origin {
+            instance: others.instance(),
+            other_sims: others.present(),
+        };
+        match wire::validate_command(msg, self.joint, self.limits, origin) {
+            Err(Reject::OtherSim) => {
+                s.reject_command(Reject::OtherSim);
+                if let (_, Some(i)) = wire::split_source(&msg.header.frame_id) {
+                    others.foreign_command(i, Instant::now());
+                }
+            }
+            Err(r) => s.reject_command(r),
+            Ok(c) => match self.sup.offer(c.source, c.stamp_ns, c.actuation) {
+                crate::supervisor::Offer::Accepted => inc(&s.applied_commands),
+                crate::supervisor::Offer::Standby => inc(&s.standby_commands),
+                crate::supervisor::Offer::Duplicate => s.reject_command(Reject::Duplicate),
+                crate::supervisor::Offer::WrongStamp => s.reject_command(Reject::WrongStamp),
+                crate::supervisor::Offer::Late => s.reject_command(Reject::Late),
+                crate::supervisor::Offer::TooManySources => {
+                    s.reject_command(Reject::TooManySources)
+                }
+            },
+        }
+    }
+
+    /// Wait for the active controller's command until `deadline`, calling
+    /// `on_retry` every `retry` (lockstep republishes the state there).
+    pub(super) fn wait_for_command(
+        &mut self,
+        stream: &mut impl CommandStream,
+        deadline: Instant,
+        retry: Option<Duration>,
+    ) -> Waited {
+        if self.sup.active().is_empty() {
+            return Waited::Timeout;
+        }
+        let mut next_retry = retry.map(|r| Instant::now() + r);
+        while !self.sup.has_command() {
+            if self.shared.shutdown.load(Ordering::Relaxed) {
+                return Waited::Shutdown;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Waited::Timeout;
+            }
+            // Wake at least every 100 ms to notice SIGINT.
+            let mut wake = deadline.min(now + Duration::from_millis(100));
+            if let Some(r) = next_retry {
+                wake = wake.min(r);
+            }
+            let got = smol::block_on(futures::future::select(
+                stream.next(),
+                smol::Timer::at(wake),
+            ));
+            match got {
+                Either::Left((Some(Ok((msg, _info))), _)) => self.handle_command(&msg),
+                Either::Left((Some(Err(e)), _)) => {
+                    self.reject_undecodable_command();
+                    tracing::debug!("undecodable /joint_command sample: {e:?}");
+                }
+                Either::Left((None, _)) => return Waited::Timeout,
+                Either::Right(_) => {
+                    if let (Some(r), Some(at)) = (retry, next_retry) {
+                        if Instant::now() >= at {
+                            self.publish_state();
+                            next_retry = Some(Instant::now() + r);
+                        }
+                    }
+                }
+            }
+        }
+        Waited::Got
+    }
+
+    /// Drain what is already queued on `/joint_command` without waiting, so
+    /// standby traffic never piles up (bounded per tick).
+    pub(super) fn drain_commands(&mut self, commands: &Subscription<JointState>) {
+        for _ in 0..256 {
+            match commands.take_seed(self.seeds.command()) {
+                Ok(Some((msg, _))) => self.handle_command(&msg),
+                Ok(None) => break,
+                Err(_) => self.reject_undecodable_command(),
+            }
+        }
+    }
+
+    /// Count a command the bounded decoder refused, under the reason of the
+    /// bound it broke (undecodable if it broke none: malformed CDR).
+    fn reject_undecodable_command(&self) {
+        let r = self
+            .seeds
+            .command
+            .take()
+            .map_or(Reject::Undecodable, wire::Overflow::reject_command);
+        self.shared.stats.reject_command(r);
+    }
+
+    /// Between ticks: ask discovery for other writers of the state topic
+    /// (at most every few hundred ms) and report a change of episode once.
+    pub(super) fn watch_other_sims(&mut self) {
+        let now = Instant::now();
+        let others = &self.shared.other_sims;
+        if !others.poll_due(now) {
+            return;
+        }
+        // Discovery lists this sim's own writer too.
+        let n = self
+            .node
+            .publisher_count(topics::JOINT_STATES)
+            .saturating_sub(1);
+        match others.update(n, now) {
+            Some(Episode::Began) => {
+                error!(
+                    "another sim on this domain: {}; commands naming no instance are refused",
+                    others.describe()
+                );
+                let _ = self.diag_events.try_send(());
+            }
+            Some(Episode::Ended) => {
+                info!("no other sim on this domain any more");
+                let _ = self.diag_events.try_send(());
+            }
+            None => {}
+        }
+    }
+
+    /// World-frame impulse torque for this tick: the topic plus the schedule.
+    pub(super) fn collect_impulses(&mut self, tick: u64) -> [f64; 3] {
+        let mut total = [0.0; 3];
+        let sim_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
+        let wall_ns = wall_now_ns();
+        for _ in 0..256 {
+            match self.ep.impulses.take_seed(self.seeds.impulse()) {
+                Ok(Some((msg, _))) => {
+                    match wire::validate_impulse(&msg, sim_ns, wall_ns, self.cfg.max_torque_nm) {
+                        Ok(t) => {
+                            for i in 0..3 {
+                                total[i] += t[i];
+                            }
+                            inc(&self.shared.stats.impulses_applied);
+                        }
+                        Err(r) => self.shared.stats.reject_impulse(r),
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    let r = self
+                        .seeds
+                        .impulse
+                        .take()
+                        .map_or(Reject::Undecodable, wire::Overflow::reject_impulse);
+                    self.shared.stats.reject_impulse(r);
+                }
+            }
+        }
+        let scheduled = schedule::torque_at_tick(&self.cfg.impulses, tick, self.cfg.period_s());
+        if scheduled != 0.0 {
+            let axis = self.scenario.joint_axis_world();
+            for i in 0..3 {
+                total[i] += scheduled * axis[i];
+            }
+            inc(&self.shared.stats.impulses_applied);
+        }
+        total
+    }
+}
