@@ -121,7 +121,9 @@ pub(super) fn validate_param(
         .unwrap_or_else(|e| e.into_inner())
         .clone();
     match (name, value) {
-        ("active_controller", ParameterValue::String(s)) => shared.gate.validate(s).map_err(String::from),
+        ("active_controller", ParameterValue::String(s)) => {
+            shared.gate.validate(s).map_err(String::from)
+        }
         ("fallback", ParameterValue::String(s)) => {
             let gain = match cfg.fallback {
                 Fallback::Damp { gain_nm_s_per_rad } => gain_nm_s_per_rad,
