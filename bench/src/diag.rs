@@ -47,12 +47,15 @@ fn value(arr: &DiagnosticArray, suffix: &str, key: &str) -> Option<u64> {
 }
 
 fn parse(arr: &DiagnosticArray, at: Instant) -> Option<DiagSample> {
+    use msgs::diagnostics::{self as key, status};
+    let loop_ = format!(": {}", status::LOOP);
+    let commands = format!(": {}", status::COMMANDS);
     Some(DiagSample {
         at,
-        ticks: value(arr, ": loop", "ticks")?,
-        overruns: value(arr, ": loop", "overruns")?,
-        stale: value(arr, ": commands", "stale_ticks").unwrap_or(0),
-        fallback: value(arr, ": commands", "fallback_ticks").unwrap_or(0),
+        ticks: value(arr, &loop_, key::TICKS)?,
+        overruns: value(arr, &loop_, key::OVERRUNS)?,
+        stale: value(arr, &commands, key::STALE_TICKS).unwrap_or(0),
+        fallback: value(arr, &commands, key::FALLBACK_TICKS).unwrap_or(0),
     })
 }
 

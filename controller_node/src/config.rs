@@ -6,9 +6,19 @@
 use std::path::PathBuf;
 
 use clap::Parser;
-use control::law::{build, Law, LawParams};
+use control::law::{build, ControlError, Law, LawParams};
 use control::model::Plant;
+use msgs::param_table::{ParamError, ParamSpec};
+use msgs::params::ParamsFileError;
 use ros2_client::ParameterValue;
+
+use crate::params::{Apply, LAW_NAMES, TABLE};
+
+fn law_parser() -> impl clap::builder::TypedValueParser<Value = Law> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(LAW_NAMES)
+        .map(|s| s.parse::<Law>().expect("LAW_NAMES are the laws"))
+}
 
 /// Command-line flags.
 #[derive(Parser, Debug, Default, Clone)]
@@ -20,8 +30,8 @@ use ros2_client::ParameterValue;
 )]
 pub struct Cli {
     /// The law: lqr | gains | servo | open_loop.
-    #[arg(long)]
-    pub law: Option<String>,
+    #[arg(long, value_parser = law_parser())]
+    pub law: Option<Law>,
     /// Node name and frame_id of the commands (default: the law's name).
     #[arg(long)]
     pub name: Option<String>,
@@ -78,40 +88,54 @@ pub struct Cli {
 /// A bad configuration item, named.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{0}")]
-    Msg(String),
+    /// The params file could not be read or parsed.
+    #[error(transparent)]
+    ParamsFile(#[from] ParamsFileError),
+    /// A value broke its parameter's rule.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The law refused its parameters.
+    #[error(transparent)]
+    Law(#[from] ControlError),
 }
 
-fn err(m: impl Into<String>) -> ConfigError {
-    ConfigError::Msg(m.into())
+fn err(name: &str, m: impl Into<String>) -> ConfigError {
+    ConfigError::Param(ParamError::new(name, m))
 }
 
 /// The resolved configuration of one controller.
 #[derive(Clone, Debug)]
 pub struct ControllerConfig {
+    /// Node name and `frame_id` of the commands.
     pub name: String,
+    /// The law.
     pub law: Law,
+    /// Its parameters.
     pub params: LawParams,
+    /// Only answer states of this joint.
     pub joint: Option<String>,
+    /// The standard `use_sim_time` parameter (from the params file).
+    pub use_sim_time: bool,
 }
 
-/// Parse "a,b,..." into exactly `n` finite numbers.
-pub fn parse_vec(field: &str, s: &str, lens: &[usize]) -> Result<Vec<f64>, ConfigError> {
+/// Parse "a,b,..." (the `--k` / `--q` flags) into the array parameter `field`,
+/// checked by its spec.
+pub fn parse_vec(field: &'static str, s: &str) -> Result<Vec<f64>, ConfigError> {
     let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
-    let v = v.map_err(|_| err(format!("--{field} '{s}': expected comma-separated numbers")))?;
-    if !lens.contains(&v.len()) {
-        return Err(err(format!(
-            "--{field} '{s}': expected {} numbers, got {}",
-            lens.iter()
-                .map(|l| l.to_string())
-                .collect::<Vec<_>>()
-                .join(" or "),
-            v.len()
-        )));
-    }
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(err(format!("--{field} '{s}': numbers must be finite")));
-    }
+    let v = v.map_err(|_| {
+        err(
+            field,
+            format!(
+                "'{}': expected comma-separated numbers",
+                msgs::param_table::truncate(s, msgs::param_table::ECHO_LEN)
+            ),
+        )
+    })?;
+    let pv = ParameterValue::DoubleArray(v);
+    TABLE.spec(field).check(&pv)?;
+    let ParameterValue::DoubleArray(v) = pv else {
+        unreachable!()
+    };
     Ok(v)
 }
 
@@ -123,107 +147,68 @@ fn q_from(v: &[f64]) -> [[f64; 2]; 2] {
     }
 }
 
-type Map = msgs::params::ParamMap;
-
-fn read_params(path: &std::path::Path, node: &str) -> Result<Map, ConfigError> {
-    msgs::params::read_params_file(path, node).map_err(err)
-}
-
-/// Convert a YAML value to the ROS parameter value it denotes.
-fn yaml_to_param(v: &serde_yaml_ng::Value) -> Option<ParameterValue> {
-    use serde_yaml_ng::Value as Y;
-    Some(match v {
-        Y::Bool(b) => ParameterValue::Boolean(*b),
-        Y::Number(n) if n.is_i64() => ParameterValue::Integer(n.as_i64()?),
-        Y::Number(n) => ParameterValue::Double(n.as_f64()?),
-        Y::String(s) => ParameterValue::String(s.clone()),
-        Y::Sequence(items) => ParameterValue::DoubleArray(
-            items
-                .iter()
-                .map(|i| i.as_f64())
-                .collect::<Option<Vec<f64>>>()?,
-        ),
-        _ => return None,
-    })
-}
-
-fn as_f64(name: &str, v: &ParameterValue) -> Result<f64, String> {
+fn as_f64(name: &str, v: &ParameterValue) -> Result<f64, ParamError> {
     match v {
         ParameterValue::Double(d) => Ok(*d),
-        ParameterValue::Integer(i) => Ok(*i as f64),
-        other => Err(format!(
-            "parameter '{name}' must be a number, got {other:?}"
+        other => Err(ParamError::new(
+            name,
+            format!(
+                "expected a double, got {}",
+                msgs::param_table::describe_value(other)
+            ),
         )),
     }
 }
 
-fn as_array(name: &str, v: &ParameterValue, lens: &[usize]) -> Result<Vec<f64>, String> {
-    let a = match v {
-        ParameterValue::DoubleArray(a) => a.clone(),
-        ParameterValue::IntegerArray(a) => a.iter().map(|x| *x as f64).collect(),
-        other => {
-            return Err(format!(
-                "parameter '{name}' must be a number array, got {other:?}"
-            ))
-        }
-    };
-    if !lens.contains(&a.len()) {
-        return Err(format!(
-            "parameter '{name}' needs {:?} numbers, got {}",
-            lens,
-            a.len()
-        ));
+fn as_array(name: &str, v: &ParameterValue) -> Result<Vec<f64>, ParamError> {
+    match v {
+        ParameterValue::DoubleArray(a) => Ok(a.clone()),
+        other => Err(ParamError::new(
+            name,
+            format!(
+                "expected a double array, got {}",
+                msgs::param_table::describe_value(other)
+            ),
+        )),
     }
-    Ok(a)
 }
 
-/// Names of the tunable parameters (the rest are read-only).
-pub const TUNABLE: &[&str] = &[
-    "k",
-    "q",
-    "r",
-    "s",
-    "servo_max_torque_nm",
-    "target_rad",
-    "torque_limit_nm",
-    "mass_kg",
-    "length_m",
-    "gravity",
-    "b",
-];
-
-/// Apply one parameter to a copy of `params`; the result is validated by
-/// building the law, so a value the law cannot use is refused with its
-/// reason (the SetParametersResult the caller sees).
+/// Apply one run-time parameter set to a copy of `params`: the table's rule
+/// first, then the law's own validation (building it), so a value the law
+/// cannot use is refused with its reason.
 pub fn apply_parameter(
     law: Law,
     params: &LawParams,
     name: &str,
     value: &ParameterValue,
-) -> Result<LawParams, String> {
+) -> Result<LawParams, ConfigError> {
+    TABLE.check_runtime(name, value)?;
     let p = set_field(law, params, name, value)?;
-    build(law, &p).map_err(|e| e.to_string())?;
+    build(law, &p)?;
     Ok(p)
 }
 
-/// Write one parameter into a copy of `params`, checking only its type and
-/// shape (the law's own validation happens when it is built).
+/// Write one run-time parameter into a copy of `params` (the law's own
+/// validation happens when it is built).
 fn set_field(
     law: Law,
     params: &LawParams,
     name: &str,
     value: &ParameterValue,
-) -> Result<LawParams, String> {
+) -> Result<LawParams, ParamError> {
     let mut p = *params;
     match name {
         "k" => {
             if law == Law::Lqr {
-                return Err("k of an lqr controller is computed by dlqr from q, r and the plant; set q or r".into());
+                return Err(ParamError::new(
+                    name,
+                    "k of an lqr controller is computed by dlqr from q, r and the plant; set q or r",
+                ));
             }
-            let a = as_array(name, value, &[2])?;
+            let a = as_array(name, value)?;
             p.k = [a[0], a[1]];
         }
-        "q" => p.q = q_from(&as_array(name, value, &[2, 4])?),
+        "q" => p.q = q_from(&as_array(name, value)?),
         "r" => p.r = as_f64(name, value)?,
         "s" => p.s_per_s = as_f64(name, value)?,
         "servo_max_torque_nm" => p.servo_max_torque_nm = as_f64(name, value)?,
@@ -245,7 +230,7 @@ fn set_field(
                     _ => *gravity_m_s2 = x,
                 },
                 Plant::FallingBody { .. } => {
-                    return Err(format!("'{name}' applies to the ankle plant only"))
+                    return Err(ParamError::new(name, "applies to the ankle plant only"))
                 }
             }
         }
@@ -254,185 +239,234 @@ fn set_field(
             match &mut p.plant {
                 Plant::FallingBody { b } => *b = x,
                 Plant::Ankle { .. } => {
-                    return Err("'b' applies to the falling_body plant only".into())
+                    return Err(ParamError::new(
+                        name,
+                        "applies to the falling_body plant only",
+                    ))
                 }
             }
         }
-        other => return Err(format!("parameter '{other}' is read-only or unknown")),
+        other => return Err(ParamError::new(other, "read-only or unknown")),
     }
     Ok(p)
 }
 
 /// The parameters this controller declares, with their current values.
-pub fn declared(cfg: &ControllerConfig, k_now: [f64; 2]) -> Vec<(&'static str, ParameterValue)> {
+pub fn declared(
+    cfg: &ControllerConfig,
+    k_now: [f64; 2],
+) -> Vec<(&'static ParamSpec<Apply>, ParameterValue)> {
     use ParameterValue::*;
     let p = &cfg.params;
-    let mut v = vec![
-        ("law", String(cfg.law.as_str().into())),
-        ("controller_name", String(cfg.name.clone())),
-        ("period_s", Double(p.period_s)),
-        ("k", DoubleArray(k_now.to_vec())),
-        (
-            "q",
-            DoubleArray(vec![p.q[0][0], p.q[0][1], p.q[1][0], p.q[1][1]]),
-        ),
-        ("r", Double(p.r)),
-        ("s", Double(p.s_per_s)),
-        ("servo_max_torque_nm", Double(p.servo_max_torque_nm)),
-        ("target_rad", Double(p.target_rad)),
-        ("torque_limit_nm", Double(p.torque_limit_nm.unwrap_or(0.0))),
-    ];
-    match p.plant {
+    let (ankle, b) = match p.plant {
         Plant::Ankle {
             mass_kg,
             length_m,
             gravity_m_s2,
-        } => {
-            v.push(("mass_kg", Double(mass_kg)));
-            v.push(("length_m", Double(length_m)));
-            v.push(("gravity", Double(gravity_m_s2)));
-        }
-        Plant::FallingBody { b } => v.push(("b", Double(b))),
-    }
-    v
+        } => (Some((mass_kg, length_m, gravity_m_s2)), None),
+        Plant::FallingBody { b } => (None, Some(b)),
+    };
+    TABLE
+        .declared()
+        .filter_map(|spec| {
+            let v = match spec.name {
+                "law" => String(cfg.law.as_str().into()),
+                "controller_name" => String(cfg.name.clone()),
+                "period_s" => Double(p.period_s),
+                "k" => DoubleArray(k_now.to_vec()),
+                "q" => DoubleArray(vec![p.q[0][0], p.q[0][1], p.q[1][0], p.q[1][1]]),
+                "r" => Double(p.r),
+                "s" => Double(p.s_per_s),
+                "servo_max_torque_nm" => Double(p.servo_max_torque_nm),
+                "target_rad" => Double(p.target_rad),
+                "torque_limit_nm" => Double(p.torque_limit_nm.unwrap_or(0.0)),
+                "mass_kg" => Double(ankle?.0),
+                "length_m" => Double(ankle?.1),
+                "gravity" => Double(ankle?.2),
+                "b" => Double(b?),
+                other => unreachable!("declared parameter '{other}' has no value"),
+            };
+            Some((spec, v))
+        })
+        .collect()
+}
+
+/// The relative tolerance of a derived value given in a params file.
+const DERIVED_TOLERANCE: f64 = 1e-9;
+
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= DERIVED_TOLERANCE * a.abs().max(b.abs()).max(1.0)
 }
 
 impl ControllerConfig {
-    /// Merge defaults, params file and flags; validate by building the law.
+    /// Merge defaults, params file and flags; check each value by its
+    /// parameter's rule, then validate the whole by building the law.
     pub fn resolve(cli: &Cli) -> Result<Self, ConfigError> {
-        // The law must be known before the node name (which defaults to it).
-        let pre_name = cli.name.clone();
-        let law_flag = cli.law.clone();
+        if let Some(n) = &cli.name {
+            TABLE
+                .spec("controller_name")
+                .check(&ParameterValue::String(n.clone()))?;
+        }
+        // The params-file section is the node's name, which defaults to the law.
         let file = match &cli.params_file {
             Some(path) => {
-                let node = pre_name
+                let node = cli
+                    .name
                     .clone()
-                    .or_else(|| law_flag.clone())
+                    .or_else(|| cli.law.map(|l| l.as_str().to_owned()))
                     .unwrap_or_default();
-                read_params(path, &node)?
+                msgs::params::read_params_file(path, &node)?
             }
-            None => Map::new(),
+            None => msgs::params::ParamMap::new(),
         };
-        let law_s = law_flag
-            .or_else(|| file.get("law").and_then(|v| v.as_str()).map(str::to_owned))
-            .ok_or_else(|| err("--law is required (lqr | gains | servo | open_loop)"))?;
-        let law: Law = law_s
-            .parse()
-            .map_err(|e: control::law::ControlError| err(e.to_string()))?;
-        let name = pre_name.unwrap_or_else(|| law.as_str().to_owned());
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(err(format!(
-                "--name '{name}': a ROS node name needs letters, digits and '_' only"
-            )));
+        let use_sim_time = msgs::params::use_sim_time(&file)?.unwrap_or(false);
+        let mut given = std::collections::BTreeMap::new();
+        for (key, v) in &file {
+            if key == msgs::params::USE_SIM_TIME {
+                continue;
+            }
+            let spec = TABLE
+                .get(key)
+                .ok_or_else(|| err(key, "unknown parameter for controller_node"))?;
+            given.insert(spec.name, spec.from_yaml(v)?);
         }
-        if !name.starts_with(|c: char| c.is_ascii_alphabetic()) {
-            return Err(err(format!("--name '{name}': must start with a letter")));
+        let file_str = |k: &str| match given.get(k) {
+            Some(ParameterValue::String(s)) => Some(s.clone()),
+            _ => None,
+        };
+        let file_f64 = |k: &str| match given.get(k) {
+            Some(ParameterValue::Double(d)) => Some(*d),
+            _ => None,
+        };
+        let law = match (cli.law, file_str("law")) {
+            (Some(l), _) => l,
+            (None, Some(s)) => s.parse::<Law>().map_err(|e| err("law", e.to_string()))?,
+            (None, None) => {
+                return Err(err(
+                    "law",
+                    format!("--law is required ({})", LAW_NAMES.join(" | ")),
+                ))
+            }
+        };
+        let name = cli.name.clone().unwrap_or_else(|| law.as_str().to_owned());
+        if let Some(n) = file_str("controller_name") {
+            if n != name {
+                return Err(err(
+                    "controller_name",
+                    format!("'{n}' in the params file does not match the node name '{name}' (use --name)"),
+                ));
+            }
+        }
+        if let (Some(l), Some(f)) = (cli.law, file_str("law")) {
+            if l.as_str() != f {
+                return Err(err(
+                    "law",
+                    format!("'{f}' in the params file does not match --law {l}"),
+                ));
+            }
         }
 
         let mut params = LawParams::default();
         let scenario = cli
             .scenario
             .clone()
-            .or_else(|| {
-                file.get("scenario")
-                    .and_then(|v| v.as_str())
-                    .map(str::to_owned)
-            })
+            .or_else(|| file_str("scenario"))
             .unwrap_or_else(|| "ankle".into());
+        TABLE
+            .spec("scenario")
+            .check(&ParameterValue::String(scenario.clone()))?;
         params.plant = match scenario.as_str() {
-            "ankle" => Plant::default(),
             "falling_body" => Plant::FallingBody { b: 1.0 },
-            other => {
-                return Err(err(format!(
-                    "--scenario '{other}': expected ankle or falling_body"
-                )))
-            }
+            _ => Plant::default(),
         };
-        if let Some(r) = cli
-            .rate_hz
-            .or_else(|| file.get("rate_hz").and_then(|v| v.as_f64()))
-        {
-            if !(r.is_finite() && r > 0.0) {
-                return Err(err(format!("--rate-hz {r}: must be finite and > 0")));
-            }
+        let rate = cli.rate_hz.or(file_f64("rate_hz"));
+        if let Some(r) = rate {
+            TABLE.spec("rate_hz").check(&ParameterValue::Double(r))?;
             params.period_s = 1.0 / r;
         }
-        // Params file first (every tunable goes through apply_parameter so
-        // the same rules hold as for `ros2 param set`), then the flags.
-        for (key, v) in &file {
-            if [
-                "law",
-                "scenario",
-                "rate_hz",
-                "controller_name",
-                "use_sim_time",
-                "joint",
-            ]
-            .contains(&key.as_str())
-            {
-                continue;
+        if let Some(period) = file_f64("period_s") {
+            if rate.is_some() && !same(period, params.period_s) {
+                return Err(err(
+                    "period_s",
+                    format!(
+                        "{period} does not match rate_hz (period {}); give one of them",
+                        params.period_s
+                    ),
+                ));
             }
-            if !TUNABLE.contains(&key.as_str()) {
-                return Err(err(format!("params file: unknown parameter '{key}'")));
+            params.period_s = period;
+        }
+        // Params file first (the same rules as `ros2 param set`), then the flags.
+        let mut file_k = None;
+        for (key, pv) in &given {
+            match TABLE.spec(key).apply {
+                Apply::StartUp => continue,
+                Apply::Law if *key == "k" => file_k = Some(pv.clone()),
+                Apply::Law => params = apply_unchecked(params, key, pv)?,
             }
-            let pv = yaml_to_param(v).ok_or_else(|| {
-                err(format!(
-                    "params file: parameter '{key}' has an unusable value"
-                ))
-            })?;
-            params = apply_unchecked(params, key, &pv).map_err(err)?;
+        }
+        if law != Law::Lqr {
+            if let Some(k) = &file_k {
+                params = apply_unchecked(params, "k", k)?;
+            }
         }
         if let Some(k) = &cli.k {
-            let v = parse_vec("k", k, &[2])?;
+            let v = parse_vec("k", k)?;
             params.k = [v[0], v[1]];
         }
         if let Some(q) = &cli.q {
-            params.q = q_from(&parse_vec("q", q, &[2, 4])?);
+            params.q = q_from(&parse_vec("q", q)?);
         }
-        if let Some(r) = cli.r {
-            params.r = r;
-        }
-        if let Some(s) = cli.s {
-            params.s_per_s = s;
-        }
-        if let Some(t) = cli.servo_max_torque_nm {
-            params.servo_max_torque_nm = t;
-        }
-        if let Some(t) = cli.target_rad {
-            params.target_rad = t;
-        }
-        if let Some(t) = cli.torque_limit_nm {
-            params.torque_limit_nm = Some(t);
-        }
-        params.allow_unstable = cli.allow_unstable;
-        for (flag, val) in [
+        for (name, val) in [
+            ("r", cli.r),
+            ("s", cli.s),
+            ("servo_max_torque_nm", cli.servo_max_torque_nm),
+            ("target_rad", cli.target_rad),
+            ("torque_limit_nm", cli.torque_limit_nm),
             ("mass_kg", cli.mass_kg),
             ("length_m", cli.length_m),
             ("gravity", cli.gravity),
             ("b", cli.b),
         ] {
             if let Some(x) = val {
-                params = apply_unchecked(params, flag, &ParameterValue::Double(x)).map_err(err)?;
+                let pv = ParameterValue::Double(x);
+                TABLE.spec(name).check(&pv)?;
+                params = apply_unchecked(params, name, &pv)?;
             }
         }
-        build(law, &params).map_err(|e| err(e.to_string()))?;
-        let joint = cli.joint.clone().or_else(|| {
-            file.get("joint")
-                .and_then(|v| v.as_str())
-                .map(str::to_owned)
-        });
+        params.allow_unstable = cli.allow_unstable;
+        let built = build(law, &params)?;
+        // An lqr's k is derived (dlqr); a dumped one must be the same gain.
+        if let (Law::Lqr, Some(ParameterValue::DoubleArray(k))) = (law, &file_k) {
+            let derived = built.gain().unwrap_or(params.k);
+            if !(same(k[0], derived[0]) && same(k[1], derived[1])) {
+                return Err(err(
+                    "k",
+                    format!(
+                        "{k:?} does not match the lqr gain {derived:?} computed from q, r and the plant (it is derived; remove it or make it match)"
+                    ),
+                ));
+            }
+        }
+        let joint = cli.joint.clone().or_else(|| file_str("joint"));
+        if let Some(j) = &joint {
+            TABLE
+                .spec("joint")
+                .check(&ParameterValue::String(j.clone()))?;
+        }
         Ok(Self {
             name,
             law,
             params,
             joint,
+            use_sim_time,
         })
     }
 }
 
 /// Start-up merge of one value: shape-checked, validated later as a whole
 /// (`k` is accepted for every law so one params file can serve several).
-fn apply_unchecked(p: LawParams, name: &str, v: &ParameterValue) -> Result<LawParams, String> {
+fn apply_unchecked(p: LawParams, name: &str, v: &ParameterValue) -> Result<LawParams, ParamError> {
     set_field(Law::Gains, &p, name, v)
 }
 
@@ -442,7 +476,7 @@ mod tests {
 
     fn cli(law: &str) -> Cli {
         Cli {
-            law: Some(law.into()),
+            law: Some(law.parse().unwrap()),
             ..Cli::default()
         }
     }
@@ -457,10 +491,71 @@ mod tests {
 
     #[test]
     fn unknown_law_lists_the_valid_ones() {
-        let e = ControllerConfig::resolve(&cli("pid"))
+        let e = Cli::try_parse_from(["controller_node", "--law", "pid"])
             .unwrap_err()
             .to_string();
         assert!(e.contains("lqr") && e.contains("open_loop"), "{e}");
+    }
+
+    #[test]
+    fn an_lqr_rate_out_of_range_says_so() {
+        let mut c = cli("lqr");
+        c.rate_hz = Some(1e9);
+        let e = ControllerConfig::resolve(&c).unwrap_err().to_string();
+        assert!(e.contains("rate_hz") && e.contains("must be in"), "{e}");
+        assert!(!e.contains("stabilis"), "{e}");
+    }
+
+    fn with_file(c: Cli, yaml: &str, tag: &str) -> Result<ControllerConfig, ConfigError> {
+        let dir = std::env::temp_dir().join(format!("ctlcfg-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("p.yaml");
+        std::fs::write(&p, yaml).unwrap();
+        let r = ControllerConfig::resolve(&Cli {
+            params_file: Some(p),
+            ..c
+        });
+        std::fs::remove_dir_all(dir).ok();
+        r
+    }
+
+    #[test]
+    fn a_dump_of_the_declared_parameters_is_accepted() {
+        for law in ["lqr", "gains", "servo", "open_loop"] {
+            let c = ControllerConfig::resolve(&cli(law)).unwrap();
+            let k = build(c.law, &c.params)
+                .unwrap()
+                .gain()
+                .unwrap_or(c.params.k);
+            let mut yaml = format!("/{law}:\n  ros__parameters:\n    use_sim_time: false\n");
+            for (spec, v) in declared(&c, k) {
+                let v = match v {
+                    ParameterValue::Double(d) => format!("{d:?}"),
+                    ParameterValue::String(s) => format!("'{s}'"),
+                    ParameterValue::DoubleArray(a) => format!("{a:?}"),
+                    other => panic!("{other:?}"),
+                };
+                yaml.push_str(&format!("    {}: {v}\n", spec.name));
+            }
+            let back = with_file(cli(law), &yaml, law).unwrap_or_else(|e| panic!("{yaml}\n{e}"));
+            assert_eq!(back.params.period_s, c.params.period_s);
+            assert!(!back.use_sim_time);
+        }
+        let e = with_file(
+            cli("lqr"),
+            "lqr:\n  ros__parameters:\n    k: [1.0, 2.0]\n",
+            "lqrk",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("derived"), "{e}");
+        let c = with_file(
+            cli("gains"),
+            "gains:\n  ros__parameters:\n    use_sim_time: true\n",
+            "ust",
+        )
+        .unwrap();
+        assert!(c.use_sim_time);
     }
 
     #[test]
@@ -470,7 +565,7 @@ mod tests {
         assert!(ControllerConfig::resolve(&c)
             .unwrap_err()
             .to_string()
-            .contains("--k"));
+            .contains("'k'"));
         let mut c = cli("lqr");
         c.r = Some(-1.0);
         assert!(ControllerConfig::resolve(&c).is_err());

@@ -1,9 +1,12 @@
 //! `controller_node`: one control law of the [`control`] crate as a ROS 2
-//! node. [`config`] turns flags and a params YAML into a [`control::LawParams`];
+//! node. [`params`] is its parameter table; [`config`] turns flags and a
+//! params YAML into a [`control::LawParams`] through it;
 //! [`adapter`] converts between `sensor_msgs/JointState` and the law's
 //! `State`/`Command` (pure, tested without DDS); [`node`] is the DDS shell.
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 
 pub mod adapter;
 pub mod config;
 pub mod node;
+pub mod params;

@@ -21,7 +21,7 @@ use tracing::{info, warn};
 use crate::adapter::{command_msg, state_from_msg};
 use crate::config::{apply_parameter, declared, ControllerConfig};
 
-/// A reconfigured law waiting to be swapped in, plus the params it came from.
+/// A reconfigured law waiting to be swapped in.
 #[derive(Default)]
 struct Pending {
     controller: Option<Box<dyn Controller>>,
@@ -65,8 +65,14 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     });
     let law = cfg.law;
     let mut opts = NodeOptions::new().enable_rosout(true);
-    for (n, v) in declared(&cfg, k_now) {
-        opts = opts.declare_parameter(n, v);
+    for (spec, v) in declared(&cfg, k_now) {
+        opts = opts.declare_parameter_with_descriptor(v, spec.descriptor());
+    }
+    if cfg.use_sim_time {
+        opts = opts.declare_parameter(
+            msgs::params::USE_SIM_TIME,
+            ros2_client::ParameterValue::Boolean(true),
+        );
     }
     let vs = Arc::clone(&shared);
     let acts = Arc::clone(&shared);
@@ -76,14 +82,16 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                 return Ok(());
             }
             let p = *vs.params.lock().unwrap_or_else(|e| e.into_inner());
-            apply_parameter(law, &p, name, value).map(|_| ())
+            apply_parameter(law, &p, name, value)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
         }))
         .parameter_set_action(Box::new(move |name, value| {
             if !acts.started.load(Ordering::Acquire) {
                 return Ok(());
             }
             let mut p = acts.params.lock().unwrap_or_else(|e| e.into_inner());
-            let next = apply_parameter(law, &p, name, value)?;
+            let next = apply_parameter(law, &p, name, value).map_err(|e| e.to_string())?;
             let c = build(law, &next).map_err(|e| e.to_string())?;
             info!(
                 "parameter {name} = {value:?}: new law ready {:?}",
@@ -100,11 +108,8 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
 
     let ctx = msgs::ros_context().context("ROS context")?;
     let mut node = ctx
-        .new_node(
-            NodeName::new("/", &cfg.name).map_err(|e| anyhow::anyhow!("node name: {e:?}"))?,
-            opts,
-        )
-        .map_err(|e| anyhow::anyhow!("creating node: {e}"))?;
+        .new_node(NodeName::new("/", &cfg.name).context("node name")?, opts)
+        .context("creating node")?;
 
     let topic = |node: &mut ros2_client::Node, name: &str, ty, q: &ros2_client::QosProfile| {
         let n = Name::parse(name).map_err(|e| anyhow::anyhow!("{name}: {e:?}"))?;

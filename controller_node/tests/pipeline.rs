@@ -1,6 +1,6 @@
 //! Flags + params YAML → law → answering a state on the wire, without DDS.
 
-use control::law::build;
+use control::law::{build, Law};
 use controller_node::adapter::{command_msg, state_from_msg};
 use controller_node::config::{apply_parameter, Cli, ControllerConfig};
 use msgs::{Header, JointState, Time};
@@ -22,7 +22,7 @@ fn yaml(text: &str) -> std::path::PathBuf {
 fn params_file_then_flags_then_a_state_answered_with_the_same_stamp() {
     let p = yaml("stiff:\n  ros__parameters:\n    k: [500.0, 40.0]\n    target_rad: 0.1\n");
     let cli = Cli {
-        law: Some("gains".into()),
+        law: Some(Law::Gains),
         name: Some("stiff".into()),
         params_file: Some(p),
         ..Cli::default()
@@ -59,7 +59,7 @@ fn malformed_or_unknown_params_are_one_clear_error() {
         ("gains:\n  ros__parameters:\n    k: [1.0]\n", "k"),
     ] {
         let cli = Cli {
-            law: Some("gains".into()),
+            law: Some(Law::Gains),
             params_file: Some(yaml(text)),
             ..Cli::default()
         };
@@ -72,7 +72,7 @@ fn malformed_or_unknown_params_are_one_clear_error() {
 #[test]
 fn lqr_retunes_over_parameters_and_refuses_bad_weights() {
     let cfg = ControllerConfig::resolve(&Cli {
-        law: Some("lqr".into()),
+        law: Some(Law::Lqr),
         ..Cli::default()
     })
     .unwrap();
@@ -90,5 +90,5 @@ fn lqr_retunes_over_parameters_and_refuses_bad_weights() {
         "heavier θ weight gives a stiffer K: {k0:?} -> {k1:?}"
     );
     let e = apply_parameter(cfg.law, &cfg.params, "r", &ParameterValue::Double(-1.0)).unwrap_err();
-    assert!(e.to_lowercase().contains("r"), "{e}");
+    assert!(e.to_string().to_lowercase().contains("r"), "{e}");
 }

@@ -12,7 +12,9 @@
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
 //!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
-//!   the nodes' log setup ([`logging`]) and flag parsing ([`cli`]); input validation lives with its user, `sim_node::wire`.
+//!   the declarative parameter tables of the nodes ([`param_table`]), the `/diagnostics` key
+//!   names ([`diagnostics`]), the nodes' log setup ([`logging`]) and flag parsing ([`cli`]);
+//!   input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -20,7 +22,9 @@ pub mod cdr;
 pub mod cli;
 pub mod context;
 pub mod definitions;
+pub mod diagnostics;
 pub mod logging;
+pub mod param_table;
 pub mod params;
 pub mod qos;
 pub mod time;

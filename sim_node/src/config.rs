@@ -7,36 +7,15 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
+use msgs::param_table::{choice_parser, Choice, ParamError, ParamSpec};
+use msgs::params::{ParamMap, ParamsFileError};
+use ros2_client::ParameterValue;
 use sim_core::{AnkleConfig, AnkleJoint, FallingBodyConfig, ScenarioConfig, Stepper};
 
-use crate::supervisor::{Fallback, WatchdogConfig};
-
-/// Loop mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Mode {
-    /// Tick on a fixed wall-clock grid at `--rate-hz`.
-    Realtime,
-    /// Tick k waits for the active controller's command stamped t_k.
-    Lockstep,
-}
-
-impl Mode {
-    pub fn label(&self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-        }
-    }
-}
-
-/// Which experiment of the paper to simulate.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ScenarioKind {
-    Ankle,
-    #[value(name = "falling_body")]
-    FallingBody,
-}
+use crate::params::{Apply, TABLE};
+pub use crate::params::{FallbackKind, JointKind, Mode, ScenarioKind, StepperKind};
+use crate::supervisor::WatchdogConfig;
 
 /// Command-line flags. Every scenario/loop flag is optional so that a params
 /// file can set it; [`SimConfig::resolve`] applies the defaults.
@@ -52,10 +31,10 @@ pub struct Cli {
     #[arg(long)]
     pub node_name: Option<String>,
     /// Scenario: the ankle (inverted pendulum) or the falling body.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice_parser::<ScenarioKind>())]
     pub scenario: Option<ScenarioKind>,
     /// Loop mode.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice_parser::<Mode>())]
     pub mode: Option<Mode>,
     /// Control rate, Hz (one tick = one control period; ODE substeps inside it).
     #[arg(long)]
@@ -89,8 +68,8 @@ pub struct Cli {
     #[arg(long)]
     pub active: Option<String>,
     /// What to apply when the active controller is lost: zero | damp.
-    #[arg(long)]
-    pub fallback: Option<String>,
+    #[arg(long, value_parser = choice_parser::<FallbackKind>())]
+    pub fallback: Option<FallbackKind>,
     /// Damping gain of the `damp` fallback, N·m per rad/s.
     #[arg(long)]
     pub fallback_damping: Option<f64>,
@@ -134,8 +113,8 @@ pub struct Cli {
     #[arg(long)]
     pub gravity: Option<f64>,
     /// Ankle joint: hinge (about +y) or ball (as in the paper).
-    #[arg(long)]
-    pub joint: Option<String>,
+    #[arg(long, value_parser = choice_parser::<JointKind>())]
+    pub joint: Option<JointKind>,
     /// World ERP.
     #[arg(long)]
     pub erp: Option<f64>,
@@ -143,8 +122,8 @@ pub struct Cli {
     #[arg(long)]
     pub cfm: Option<f64>,
     /// ODE stepper: step (reproducible) | quick_step.
-    #[arg(long)]
-    pub stepper: Option<String>,
+    #[arg(long, value_parser = choice_parser::<StepperKind>())]
+    pub stepper: Option<StepperKind>,
     /// Initial joint angle, rad.
     #[arg(long)]
     pub initial_angle_rad: Option<f64>,
@@ -156,166 +135,349 @@ pub struct Cli {
     pub ground: Option<bool>,
 }
 
-/// One bad configuration item.
+/// One bad configuration item; every variant names the parameter or file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{0}")]
-    ParamsFile(String),
-    #[error("parameter '{name}': {msg}")]
-    Bad { name: String, msg: String },
+    /// The params file could not be read or parsed.
+    #[error(transparent)]
+    ParamsFile(#[from] ParamsFileError),
+    /// A value broke its parameter's rule.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The scenario refused its configuration.
     #[error("scenario: {0}")]
-    Scenario(String),
+    Scenario(#[from] sim_core::SimError),
 }
 
 fn bad(name: &str, msg: impl Into<String>) -> ConfigError {
-    ConfigError::Bad {
-        name: name.to_owned(),
-        msg: msg.into(),
-    }
+    ConfigError::Param(ParamError::new(name, msg))
 }
 
 /// The resolved configuration of one sim run.
 #[derive(Clone, Debug)]
 pub struct SimConfig {
+    /// ROS node name.
     pub node_name: String,
+    /// Which scenario.
     pub scenario_kind: ScenarioKind,
+    /// The scenario's full configuration.
     pub scenario: ScenarioConfig,
+    /// Loop mode.
     pub mode: Mode,
+    /// Control rate, Hz.
     pub rate_hz: f64,
+    /// ODE steps per tick.
     pub substeps: u32,
+    /// Real-time mode: command deadline into the period, s.
     pub command_deadline_s: f64,
+    /// Lockstep: per-tick wait for the active command, s.
     pub lockstep_timeout_s: f64,
+    /// Start-up wait (first answer, subscribers), s.
     pub start_timeout_s: f64,
+    /// Lockstep: state republish interval while waiting, s.
     pub retry_interval_s: f64,
+    /// Lockstep pacing (0: unpaced).
     pub real_time_factor: f64,
+    /// Stop after this much sim time, s.
     pub duration_s: Option<f64>,
+    /// `--impulse-at`.
     pub impulses: Vec<crate::schedule::ScheduledImpulse>,
+    /// The controller in charge at start.
     pub active: String,
+    /// The watchdog at start (timeout, fallback, failover).
     pub watchdog: WatchdogConfig,
-    pub fallback_name: String,
+    /// The `fallback_damping` parameter, N·m·s/rad (used by `damp`).
     pub fallback_damping: f64,
+    /// Commands above this torque are rejected, N·m.
     pub max_torque_nm: f64,
+    /// Motor commands above this velocity are rejected, rad/s.
     pub max_velocity_rad_s: f64,
+    /// `--latency-log` CSV path.
     pub latency_log: Option<PathBuf>,
+    /// `--wait-subscribers`.
     pub wait_subscribers: u32,
+    /// Tick-thread timer slack, ns.
     pub timer_slack_ns: u64,
+    /// Busy-wait before each tick, µs.
     pub busy_wait_us: u64,
 }
 
 impl SimConfig {
+    /// One control period, s.
     pub fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
     }
+
+    /// The declared parameters with their start-up values; `plant` is the
+    /// built scenario's plant model (for `plant_b`).
+    pub fn declared_values(
+        &self,
+        plant: sim_core::Plant,
+    ) -> Vec<(&'static ParamSpec<Apply>, ParameterValue)> {
+        use ParameterValue::{Double, Integer, String as S};
+        let common = match &self.scenario {
+            ScenarioConfig::Ankle(a) => &a.common,
+            ScenarioConfig::FallingBody(b) => &b.common,
+        };
+        let ankle = match &self.scenario {
+            ScenarioConfig::Ankle(a) => Some(a),
+            ScenarioConfig::FallingBody(_) => None,
+        };
+        let plant_b = match plant {
+            sim_core::Plant::FallingBody { b } => Some(b),
+            _ => None,
+        };
+        TABLE
+            .declared()
+            .filter_map(|spec| {
+                let v = match spec.name {
+                    "active_controller" => S(self.active.clone()),
+                    "fallback" => S(FallbackKind::of_fallback(&self.watchdog.fallback)
+                        .name()
+                        .into()),
+                    "fallback_damping" => Double(self.fallback_damping),
+                    "failover" => S(self.watchdog.failover.clone().unwrap_or_default()),
+                    "command_timeout_ticks" => {
+                        Integer(i64::from(self.watchdog.command_timeout_ticks))
+                    }
+                    "scenario" => S(self.scenario_kind.name().into()),
+                    "mode" => S(self.mode.name().into()),
+                    "rate_hz" => Double(self.rate_hz),
+                    "substeps" => Integer(i64::from(self.substeps)),
+                    "command_deadline_ms" => Double(self.command_deadline_s * 1000.0),
+                    "lockstep_timeout_ms" => Double(self.lockstep_timeout_s * 1000.0),
+                    "joint_name" => S(self.scenario_kind.joint_name().into()),
+                    "erp" => Double(common.erp),
+                    "cfm" => Double(common.cfm),
+                    "stepper" => S(match common.stepper {
+                        Stepper::Step => StepperKind::Step.name().into(),
+                        Stepper::QuickStep { .. } => StepperKind::QuickStep.name().into(),
+                    }),
+                    "max_torque_nm" => Double(self.max_torque_nm),
+                    "max_velocity_rad_s" => Double(self.max_velocity_rad_s),
+                    "plant_b" => Double(plant_b?),
+                    "mass_kg" => Double(ankle?.mass_kg),
+                    "length_m" => Double(ankle?.length_m),
+                    "gravity" => Double(ankle?.gravity_m_s2),
+                    other => unreachable!("declared parameter '{other}' has no value"),
+                };
+                Some((spec, v))
+            })
+            .collect()
+    }
 }
 
-pub use msgs::params::{parse_params_yaml, ParamMap};
-
-fn read_params_file(path: &std::path::Path, node: &str) -> Result<ParamMap, ConfigError> {
-    msgs::params::read_params_file(path, node).map_err(ConfigError::ParamsFile)
+/// The values given on the command line and in the params file, each read
+/// through its spec (the flag wins).
+struct Sources<'a> {
+    cli: Vec<(&'static str, ParameterValue)>,
+    file: &'a ParamMap,
 }
 
-/// Typed access to a params-file map; every getter names the key on error.
-struct Params<'a>(&'a ParamMap, Vec<&'static str>);
+impl Sources<'_> {
+    fn value(&self, name: &'static str) -> Result<Option<ParameterValue>, ParamError> {
+        let spec = TABLE.spec(name);
+        if let Some((_, v)) = self.cli.iter().find(|(n, _)| *n == name) {
+            spec.check(v)?;
+            return Ok(Some(v.clone()));
+        }
+        self.file.get(name).map(|y| spec.from_yaml(y)).transpose()
+    }
 
-impl<'a> Params<'a> {
-    fn f64(&mut self, key: &'static str) -> Result<Option<f64>, ConfigError> {
-        self.1.push(key);
-        match self.0.get(key) {
-            None => Ok(None),
-            Some(v) => v
-                .as_f64()
-                .map(Some)
-                .ok_or_else(|| bad(key, format!("expected a number, got {v:?}"))),
-        }
+    fn given(&self, name: &'static str) -> bool {
+        self.cli.iter().any(|(n, _)| *n == name) || self.file.contains_key(name)
     }
-    fn u32(&mut self, key: &'static str) -> Result<Option<u32>, ConfigError> {
-        self.1.push(key);
-        match self.0.get(key) {
-            None => Ok(None),
-            Some(v) => v
-                .as_u64()
-                .and_then(|x| u32::try_from(x).ok())
-                .map(Some)
-                .ok_or_else(|| bad(key, format!("expected a non-negative integer, got {v:?}"))),
-        }
+
+    fn f64(&self, name: &'static str) -> Result<Option<f64>, ParamError> {
+        Ok(match self.value(name)? {
+            Some(ParameterValue::Double(d)) => Some(d),
+            _ => None,
+        })
     }
-    fn string(&mut self, key: &'static str) -> Result<Option<String>, ConfigError> {
-        self.1.push(key);
-        match self.0.get(key) {
-            None => Ok(None),
-            Some(v) => v
-                .as_str()
-                .map(|s| Some(s.to_owned()))
-                .ok_or_else(|| bad(key, format!("expected a string, got {v:?}"))),
-        }
+
+    fn f64_or_default(&self, name: &'static str) -> Result<f64, ParamError> {
+        let d = match TABLE.spec(name).default_value() {
+            Some(ParameterValue::Double(d)) => d,
+            _ => unreachable!("'{name}' has a double default"),
+        };
+        Ok(self.f64(name)?.unwrap_or(d))
     }
-    fn bool(&mut self, key: &'static str) -> Result<Option<bool>, ConfigError> {
-        self.1.push(key);
-        match self.0.get(key) {
-            None => Ok(None),
-            Some(v) => v
-                .as_bool()
-                .map(Some)
-                .ok_or_else(|| bad(key, format!("expected true/false, got {v:?}"))),
-        }
+
+    fn int_or_default(&self, name: &'static str) -> Result<i64, ParamError> {
+        Ok(
+            match self.value(name)?.or(TABLE.spec(name).default_value()) {
+                Some(ParameterValue::Integer(i)) => i,
+                _ => unreachable!("'{name}' has an integer default"),
+            },
+        )
+    }
+
+    fn string(&self, name: &'static str) -> Result<Option<String>, ParamError> {
+        Ok(match self.value(name)? {
+            Some(ParameterValue::String(s)) => Some(s),
+            _ => None,
+        })
+    }
+
+    fn choice<T: Choice>(&self, name: &'static str) -> Result<Option<T>, ParamError> {
+        self.value(name)?.map(|v| T::of(name, &v)).transpose()
+    }
+
+    fn choice_or_default<T: Choice>(&self, name: &'static str) -> Result<T, ParamError> {
+        let v = self
+            .value(name)?
+            .or(TABLE.spec(name).default_value())
+            .expect("a choice with a default");
+        T::of(name, &v)
+    }
+
+    fn bool(&self, name: &'static str) -> Result<Option<bool>, ParamError> {
+        Ok(match self.value(name)? {
+            Some(ParameterValue::Boolean(b)) => Some(b),
+            _ => None,
+        })
     }
 }
 
-fn finite_pos(name: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(bad(name, format!("must be finite and > 0, got {v}")))
+/// The flags, as the parameters they set.
+fn cli_values(cli: &Cli) -> Result<Vec<(&'static str, ParameterValue)>, ConfigError> {
+    use ParameterValue::{Boolean, Double, Integer, String as S};
+    let mut v: Vec<(&'static str, ParameterValue)> = Vec::new();
+    let mut f = |name: &'static str, x: Option<ParameterValue>| {
+        if let Some(x) = x {
+            v.push((name, x));
+        }
+    };
+    let choice = |c: Option<&'static str>| c.map(|n| S(n.to_owned()));
+    let int = |name: &'static str, x: Option<u64>| -> Result<Option<ParameterValue>, ConfigError> {
+        x.map(|x| {
+            i64::try_from(x)
+                .map(Integer)
+                .map_err(|_| bad(name, format!("{x} is too large")))
+        })
+        .transpose()
+    };
+    f("scenario", choice(cli.scenario.map(Choice::name)));
+    f("mode", choice(cli.mode.map(Choice::name)));
+    f("rate_hz", cli.rate_hz.map(Double));
+    f("substeps", cli.substeps.map(|x| Integer(x.into())));
+    f("command_deadline_ms", cli.command_deadline_ms.map(Double));
+    f("lockstep_timeout_ms", cli.lockstep_timeout_ms.map(Double));
+    f("start_timeout_s", cli.start_timeout_s.map(Double));
+    f("retry_interval_ms", cli.retry_interval_ms.map(Double));
+    f("real_time_factor", cli.real_time_factor.map(Double));
+    f("duration", cli.duration.map(Double));
+    f("impulse_at", cli.impulse_at.clone().map(S));
+    f("active_controller", cli.active.clone().map(S));
+    f("fallback", choice(cli.fallback.map(Choice::name)));
+    f("fallback_damping", cli.fallback_damping.map(Double));
+    f("failover", cli.failover.clone().map(S));
+    f(
+        "command_timeout_ticks",
+        cli.command_timeout_ticks.map(|x| Integer(x.into())),
+    );
+    f("max_torque_nm", cli.max_torque_nm.map(Double));
+    f("max_velocity_rad_s", cli.max_velocity_rad_s.map(Double));
+    f(
+        "wait_subscribers",
+        cli.wait_subscribers.map(|x| Integer(x.into())),
+    );
+    f("timer_slack_ns", int("timer_slack_ns", cli.timer_slack_ns)?);
+    f("busy_wait_us", int("busy_wait_us", cli.busy_wait_us)?);
+    f("mass_kg", cli.mass_kg.map(Double));
+    f("length_m", cli.length_m.map(Double));
+    f("gravity", cli.gravity.map(Double));
+    f("joint", choice(cli.joint.map(Choice::name)));
+    f("erp", cli.erp.map(Double));
+    f("cfm", cli.cfm.map(Double));
+    f("stepper", choice(cli.stepper.map(Choice::name)));
+    f("initial_angle_rad", cli.initial_angle_rad.map(Double));
+    f("initial_rate_rad_s", cli.initial_rate_rad_s.map(Double));
+    f("ground", cli.ground.map(Boolean));
+    Ok(v)
+}
+
+/// Derived values in a params file (what `ros2 param dump` writes) must
+/// agree with what the sim derives itself.
+fn check_derived(
+    src: &Sources,
+    kind: ScenarioKind,
+    scenario: &ScenarioConfig,
+) -> Result<(), ConfigError> {
+    if let Some(j) = src.string("joint_name")? {
+        if j != kind.joint_name() {
+            return Err(bad(
+                "joint_name",
+                format!(
+                    "'{j}' does not match the {} scenario's joint '{}' (it is derived; remove it or make it match)",
+                    kind.name(),
+                    kind.joint_name()
+                ),
+            ));
+        }
     }
+    if let Some(b) = src.f64("plant_b")? {
+        let built = sim_core::Scenario::new(scenario)?;
+        let sim_core::Plant::FallingBody { b: derived } = built.plant() else {
+            unreachable!("plant_b is refused for the ankle before this check")
+        };
+        if (b - derived).abs() > 1e-9 * derived.abs().max(1.0) {
+            return Err(bad(
+                "plant_b",
+                format!("{b} does not match the falling body's b = {derived} (it is derived; remove it or make it match)"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl SimConfig {
-    /// Merge defaults, the params file and the flags, and validate.
+    /// Merge defaults, the params file and the flags, and validate each
+    /// value by its parameter's rule.
     pub fn resolve(cli: &Cli) -> Result<Self, ConfigError> {
-        let node_name = cli.node_name.clone().unwrap_or_else(|| "sim".to_owned());
-        let empty = ParamMap::new();
+        let node_name = cli
+            .node_name
+            .clone()
+            .unwrap_or_else(|| msgs::nodes::SIM.to_owned());
         let file = match &cli.params_file {
-            Some(p) => read_params_file(p, &node_name)?,
-            None => empty,
+            Some(p) => msgs::params::read_params_file(p, &node_name)?,
+            None => ParamMap::new(),
         };
-        let mut f = Params(&file, Vec::new());
+        // Unknown keys in the params file are errors, not silently ignored.
+        if let Some(k) = file
+            .keys()
+            .find(|k| TABLE.get(k).is_none() && k.as_str() != msgs::params::USE_SIM_TIME)
+        {
+            return Err(bad(k, "unknown parameter for sim_node"));
+        }
+        if msgs::params::use_sim_time(&file)? == Some(true) {
+            return Err(bad(
+                msgs::params::USE_SIM_TIME,
+                "true is not supported: sim_node is the /clock source and always runs on its own sim time",
+            ));
+        }
+        let src = Sources {
+            cli: cli_values(cli)?,
+            file: &file,
+        };
 
-        let scenario_kind = match (cli.scenario, f.string("scenario")?) {
-            (Some(k), _) => k,
-            (None, Some(s)) => ScenarioKind::from_str(&s, false).map_err(|_| {
-                bad(
-                    "scenario",
-                    format!("unknown scenario '{s}' (ankle | falling_body)"),
-                )
-            })?,
-            (None, None) => ScenarioKind::Ankle,
-        };
-        let mode = match (cli.mode, f.string("mode")?) {
-            (Some(m), _) => m,
-            (None, Some(s)) => Mode::from_str(&s, false)
-                .map_err(|_| bad("mode", format!("unknown mode '{s}' (realtime | lockstep)")))?,
-            (None, None) => Mode::Realtime,
-        };
-        let rate_hz = finite_pos("rate_hz", cli.rate_hz.or(f.f64("rate_hz")?).unwrap_or(30.0))?;
-        if rate_hz > 100_000.0 {
-            return Err(bad(
-                "rate_hz",
-                format!("{rate_hz} Hz is above the 100 kHz limit"),
-            ));
+        let scenario_kind: ScenarioKind = src.choice_or_default("scenario")?;
+        for spec in TABLE.0 {
+            if let Some(only) = crate::params::scenario_only(spec.name) {
+                if only != scenario_kind && src.given(spec.name) {
+                    return Err(bad(
+                        spec.name,
+                        format!("applies to the {} scenario only", only.name()),
+                    ));
+                }
+            }
         }
+        let mode: Mode = src.choice_or_default("mode")?;
+        let rate_hz = src.f64_or_default("rate_hz")?;
         let period_s = 1.0 / rate_hz;
-        let substeps = cli.substeps.or(f.u32("substeps")?).unwrap_or(1);
-        if substeps == 0 || substeps > 100_000 {
-            return Err(bad(
-                "substeps",
-                format!("must be in 1..=100000, got {substeps}"),
-            ));
-        }
-        let deadline_ms = cli
-            .command_deadline_ms
-            .or(f.f64("command_deadline_ms")?)
-            .unwrap_or(period_s * 500.0);
-        if !(deadline_ms.is_finite() && deadline_ms >= 0.0 && deadline_ms < period_s * 1000.0) {
+        let substeps = src.int_or_default("substeps")? as u32;
+        let deadline_ms = src.f64("command_deadline_ms")?.unwrap_or(period_s * 500.0);
+        if deadline_ms >= period_s * 1000.0 {
             return Err(bad(
                 "command_deadline_ms",
                 format!(
@@ -324,115 +486,41 @@ impl SimConfig {
                 ),
             ));
         }
-        let lockstep_timeout_ms = finite_pos(
-            "lockstep_timeout_ms",
-            cli.lockstep_timeout_ms
-                .or(f.f64("lockstep_timeout_ms")?)
-                .unwrap_or(500.0),
-        )?;
-        let start_timeout_s = finite_pos(
-            "start_timeout_s",
-            cli.start_timeout_s
-                .or(f.f64("start_timeout_s")?)
-                .unwrap_or(20.0),
-        )?;
-        let retry_interval_ms = finite_pos(
-            "retry_interval_ms",
-            cli.retry_interval_ms
-                .or(f.f64("retry_interval_ms")?)
-                .unwrap_or(50.0),
-        )?;
-        let real_time_factor = cli
-            .real_time_factor
-            .or(f.f64("real_time_factor")?)
-            .unwrap_or(0.0);
-        if !(real_time_factor.is_finite() && real_time_factor >= 0.0) {
-            return Err(bad(
-                "real_time_factor",
-                "must be finite and >= 0 (0 = unpaced)",
-            ));
-        }
-        let duration_s = cli.duration.or(f.f64("duration")?);
-        if let Some(d) = duration_s {
-            finite_pos("duration", d)?;
-        }
-        let impulse_spec = cli.impulse_at.clone().or(f.string("impulse_at")?);
-        let impulses = match impulse_spec {
-            Some(s) => crate::schedule::parse_impulses(&s).map_err(|m| bad("impulse_at", m))?,
+        let lockstep_timeout_ms = src.f64_or_default("lockstep_timeout_ms")?;
+        let start_timeout_s = src.f64_or_default("start_timeout_s")?;
+        let retry_interval_ms = src.f64_or_default("retry_interval_ms")?;
+        let real_time_factor = src.f64_or_default("real_time_factor")?;
+        let duration_s = src.f64("duration")?;
+        let impulses = match src.string("impulse_at")? {
+            Some(s) => crate::schedule::parse_impulses(&s).map_err(|m| {
+                bad(
+                    "impulse_at",
+                    msgs::param_table::truncate(&m, 200).into_owned(),
+                )
+            })?,
             None => Vec::new(),
         };
-        let active = cli
-            .active
-            .clone()
-            .or(f.string("active_controller")?)
-            .unwrap_or_default();
-        let fallback_name = cli
-            .fallback
-            .clone()
-            .or(f.string("fallback")?)
-            .unwrap_or_else(|| "zero".to_owned());
-        let fallback_damping = cli
-            .fallback_damping
-            .or(f.f64("fallback_damping")?)
-            .unwrap_or(5.0);
-        let fallback =
-            Fallback::parse(&fallback_name, fallback_damping).map_err(|m| bad("fallback", m))?;
-        let failover = cli
-            .failover
-            .clone()
-            .or(f.string("failover")?)
-            .filter(|s| !s.is_empty());
-        let command_timeout_ticks = cli
-            .command_timeout_ticks
-            .or(f.u32("command_timeout_ticks")?)
-            .unwrap_or(3);
-        if command_timeout_ticks == 0 {
-            return Err(bad("command_timeout_ticks", "must be >= 1"));
-        }
-        let max_torque_nm = finite_pos(
-            "max_torque_nm",
-            cli.max_torque_nm
-                .or(f.f64("max_torque_nm")?)
-                .unwrap_or(1000.0),
-        )?;
-        let max_velocity_rad_s = finite_pos(
-            "max_velocity_rad_s",
-            cli.max_velocity_rad_s
-                .or(f.f64("max_velocity_rad_s")?)
-                .unwrap_or(1000.0),
-        )?;
-
-        let timer_slack_ns = cli
-            .timer_slack_ns
-            .or(f.u32("timer_slack_ns")?.map(u64::from))
-            .unwrap_or(1);
-        let busy_wait_us = cli
-            .busy_wait_us
-            .or(f.u32("busy_wait_us")?.map(u64::from))
-            .unwrap_or(0);
+        let active = src.string("active_controller")?.unwrap_or_default();
+        let fallback_damping = src.f64_or_default("fallback_damping")?;
+        let fallback = src
+            .choice_or_default::<FallbackKind>("fallback")?
+            .with_gain(fallback_damping);
+        let failover = src.string("failover")?.filter(|s| !s.is_empty());
+        let command_timeout_ticks = src.int_or_default("command_timeout_ticks")? as u32;
+        let max_torque_nm = src.f64_or_default("max_torque_nm")?;
+        let max_velocity_rad_s = src.f64_or_default("max_velocity_rad_s")?;
+        let timer_slack_ns = src.int_or_default("timer_slack_ns")? as u64;
+        let busy_wait_us = src.int_or_default("busy_wait_us")? as u64;
         if busy_wait_us as f64 >= period_s * 1e6 {
             return Err(bad("busy_wait_us", "must be shorter than the period"));
         }
-        let wait_subscribers = cli
-            .wait_subscribers
-            .or(f.u32("wait_subscribers")?)
-            .unwrap_or(0);
+        let wait_subscribers = src.int_or_default("wait_subscribers")? as u32;
 
-        // Scenario: start from the paper's defaults, override what was given.
+        // Scenario: start from its own defaults, override what was given.
         let mut scenario = match scenario_kind {
             ScenarioKind::Ankle => ScenarioConfig::Ankle(AnkleConfig::default()),
             ScenarioKind::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
         };
-        let erp = cli.erp.or(f.f64("erp")?);
-        let cfm = cli.cfm.or(f.f64("cfm")?);
-        let stepper = cli.stepper.clone().or(f.string("stepper")?);
-        let init_angle = cli.initial_angle_rad.or(f.f64("initial_angle_rad")?);
-        let init_rate = cli.initial_rate_rad_s.or(f.f64("initial_rate_rad_s")?);
-        let mass = cli.mass_kg.or(f.f64("mass_kg")?);
-        let length = cli.length_m.or(f.f64("length_m")?);
-        let gravity = cli.gravity.or(f.f64("gravity")?);
-        let joint = cli.joint.clone().or(f.string("joint")?);
-        let ground = cli.ground.or(f.bool("ground")?);
         {
             let common = match &mut scenario {
                 ScenarioConfig::Ankle(a) => &mut a.common,
@@ -440,82 +528,48 @@ impl SimConfig {
             };
             common.control_period_s = period_s;
             common.substeps = substeps;
-            if let Some(v) = erp {
+            if let Some(v) = src.f64("erp")? {
                 common.erp = v;
             }
-            if let Some(v) = cfm {
+            if let Some(v) = src.f64("cfm")? {
                 common.cfm = v;
             }
-            if let Some(s) = stepper {
-                common.stepper = match s.as_str() {
-                    "step" => Stepper::Step,
-                    "quick_step" => Stepper::QuickStep { iterations: 20 },
-                    other => {
-                        return Err(bad(
-                            "stepper",
-                            format!("unknown stepper '{other}' (step | quick_step)"),
-                        ))
-                    }
+            if let Some(s) = src.choice::<StepperKind>("stepper")? {
+                common.stepper = match s {
+                    StepperKind::Step => Stepper::Step,
+                    StepperKind::QuickStep => Stepper::QuickStep { iterations: 20 },
                 };
             }
-            if let Some(v) = init_angle {
+            if let Some(v) = src.f64("initial_angle_rad")? {
                 common.initial_angle_rad = v;
             }
-            if let Some(v) = init_rate {
+            if let Some(v) = src.f64("initial_rate_rad_s")? {
                 common.initial_rate_rad_s = v;
             }
         }
-        match &mut scenario {
-            ScenarioConfig::Ankle(a) => {
-                if let Some(v) = mass {
-                    a.mass_kg = v;
-                }
-                if let Some(v) = length {
-                    a.length_m = v;
-                }
-                if let Some(v) = gravity {
-                    a.gravity_m_s2 = v;
-                }
-                if let Some(j) = joint {
-                    a.joint = match j.as_str() {
-                        "hinge" => AnkleJoint::Hinge,
-                        "ball" => AnkleJoint::Ball,
-                        other => {
-                            return Err(bad(
-                                "joint",
-                                format!("unknown joint '{other}' (hinge | ball)"),
-                            ))
-                        }
-                    };
-                }
-                if let Some(g) = ground {
-                    a.ground = g;
-                }
+        if let ScenarioConfig::Ankle(a) = &mut scenario {
+            if let Some(v) = src.f64("mass_kg")? {
+                a.mass_kg = v;
             }
-            ScenarioConfig::FallingBody(_) => {
-                for (name, given) in [
-                    ("mass_kg", mass.is_some()),
-                    ("length_m", length.is_some()),
-                    ("gravity", gravity.is_some()),
-                    ("joint", joint.is_some()),
-                    ("ground", ground.is_some()),
-                ] {
-                    if given {
-                        return Err(bad(name, "applies to the ankle scenario only"));
-                    }
-                }
+            if let Some(v) = src.f64("length_m")? {
+                a.length_m = v;
             }
-        }
-        // Unknown keys in the params file are errors, not silently ignored.
-        let known = f.1.clone();
-        if let Some(k) = file
-            .keys()
-            .find(|k| !known.contains(&k.as_str()) && !IGNORED.contains(&k.as_str()))
-        {
-            return Err(bad(k, "unknown parameter for sim_node"));
+            if let Some(v) = src.f64("gravity")? {
+                a.gravity_m_s2 = v;
+            }
+            if let Some(j) = src.choice::<JointKind>("joint")? {
+                a.joint = match j {
+                    JointKind::Hinge => AnkleJoint::Hinge,
+                    JointKind::Ball => AnkleJoint::Ball,
+                };
+            }
+            if let Some(g) = src.bool("ground")? {
+                a.ground = g;
+            }
         }
         // Validate the scenario now (Scenario::new checks every field again).
-        sim_core::Scenario::new(&scenario).map_err(|e| ConfigError::Scenario(e.to_string()))?;
+        sim_core::Scenario::new(&scenario)?;
+        check_derived(&src, scenario_kind, &scenario)?;
 
         Ok(SimConfig {
             node_name,
@@ -537,7 +591,6 @@ impl SimConfig {
                 fallback,
                 failover,
             },
-            fallback_name,
             fallback_damping,
             max_torque_nm,
             max_velocity_rad_s,
@@ -549,12 +602,112 @@ impl SimConfig {
     }
 }
 
-/// Standard node parameters a params file may carry that we accept and ignore.
-const IGNORED: [&str; 1] = ["use_sim_time"];
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use msgs::params::parse_params_yaml;
+
+    fn with_file(yaml: &str, tag: &str) -> Result<SimConfig, ConfigError> {
+        let dir = std::env::temp_dir().join(format!("simcfg-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("p.yaml");
+        std::fs::write(&p, yaml).unwrap();
+        let r = SimConfig::resolve(&Cli {
+            params_file: Some(p),
+            ..Cli::default()
+        });
+        std::fs::remove_dir_all(dir).ok();
+        r
+    }
+
+    #[test]
+    fn command_timeout_ticks_has_the_run_time_rule_at_start_up() {
+        for bad in [0u32, 1_000_001, u32::MAX] {
+            let e = SimConfig::resolve(&Cli {
+                command_timeout_ticks: Some(bad),
+                ..Cli::default()
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("command_timeout_ticks") && e.contains("1..=1000000"),
+                "{e}"
+            );
+        }
+        let e = with_file(
+            "sim:\n  ros__parameters:\n    command_timeout_ticks: 4294967296\n",
+            "ctt",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("command_timeout_ticks"), "{e}");
+    }
+
+    #[test]
+    fn a_dump_of_the_declared_parameters_is_accepted() {
+        for scenario in ["ankle", "falling_body"] {
+            let kind = ScenarioKind::parse(scenario).unwrap();
+            let c = SimConfig::resolve(&Cli {
+                scenario: Some(kind),
+                ..Cli::default()
+            })
+            .unwrap();
+            let plant = sim_core::Scenario::new(&c.scenario).unwrap().plant();
+            let mut yaml = String::from("/sim:\n  ros__parameters:\n    use_sim_time: false\n");
+            for (spec, v) in c.declared_values(plant) {
+                let v = match v {
+                    ParameterValue::Double(d) => format!("{d:?}"),
+                    ParameterValue::Integer(i) => i.to_string(),
+                    ParameterValue::String(s) => format!("'{s}'"),
+                    other => panic!("{other:?}"),
+                };
+                yaml.push_str(&format!("    {}: {v}\n", spec.name));
+            }
+            let back = with_file(&yaml, scenario).unwrap_or_else(|e| panic!("{yaml}\n{e}"));
+            assert_eq!(back.rate_hz, c.rate_hz);
+            assert_eq!(back.scenario_kind, kind);
+        }
+        let e = with_file("sim:\n  ros__parameters:\n    joint_name: hip\n", "jn")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("joint_name") && e.contains("derived"), "{e}");
+        let e = with_file(
+            "sim:\n  ros__parameters:\n    scenario: falling_body\n    plant_b: 123.0\n",
+            "pb",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("plant_b") && e.contains("derived"), "{e}");
+    }
+
+    #[test]
+    fn use_sim_time_true_is_refused_not_ignored() {
+        let e = with_file("sim:\n  ros__parameters:\n    use_sim_time: true\n", "ust")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("use_sim_time"), "{e}");
+        assert!(with_file(
+            "sim:\n  ros__parameters:\n    use_sim_time: false\n",
+            "ustf"
+        )
+        .is_ok());
+    }
+
+    #[test]
+    fn names_are_bounded() {
+        let e = SimConfig::resolve(&Cli {
+            failover: Some("x".repeat(60_000)),
+            ..Cli::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("failover") && e.len() < 300, "{} bytes", e.len());
+        assert!(SimConfig::resolve(&Cli {
+            active: Some("bad name".into()),
+            ..Cli::default()
+        })
+        .is_err());
+    }
 
     #[test]
     fn defaults_are_the_papers_ankle_at_30_hz() {
@@ -620,13 +773,6 @@ mod tests {
             ),
             (
                 Cli {
-                    fallback: Some("brake".into()),
-                    ..Cli::default()
-                },
-                "fallback",
-            ),
-            (
-                Cli {
                     command_deadline_ms: Some(40.0),
                     ..Cli::default()
                 },
@@ -641,7 +787,8 @@ mod tests {
             ),
             (
                 Cli {
-                    joint: Some("slider".into()),
+                    scenario: Some(ScenarioKind::FallingBody),
+                    joint: Some(JointKind::Ball),
                     ..Cli::default()
                 },
                 "joint",
@@ -657,9 +804,11 @@ mod tests {
     fn malformed_and_unknown_params_are_errors() {
         assert!(parse_params_yaml("sim: [", "sim")
             .unwrap_err()
+            .to_string()
             .contains("malformed"));
         assert!(parse_params_yaml("sim: {x: 1}", "sim")
             .unwrap_err()
+            .to_string()
             .contains("ros__parameters"));
         let dir = std::env::temp_dir().join(format!("simcfg2-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

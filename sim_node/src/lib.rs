@@ -10,6 +10,7 @@
 
 pub mod config;
 pub mod node;
+pub mod params;
 pub mod schedule;
 pub mod stats;
 pub mod supervisor;

@@ -179,8 +179,6 @@ pub struct Stats {
     pub switches: AtomicU64,
     /// Publishes that failed (a reliable writer still full after its wait).
     pub publish_failures: AtomicU64,
-    /// Worst lateness of a tick start against its grid time, µs.
-    pub max_tick_lateness_us: AtomicU64,
     rejected_commands: [AtomicU64; 10],
     rejected_impulses: [AtomicU64; 10],
     pub command_latency: LatencyHistogram,

@@ -30,9 +30,13 @@ use sim_core::{Actuation, Scenario, TickInput, TickOutput};
 use tracing::{error, info, warn};
 
 use crate::config::{Mode, SimConfig};
+use crate::params::FallbackKind;
 use crate::stats::{get, inc, Stats};
-use crate::supervisor::{Decision, Source, Supervisor, SwitchGate, WatchdogConfig};
+use crate::supervisor::{
+    Decision, Fallback, Source, Supervisor, SwitchGate, WatchdogConfig, WatchdogState,
+};
 use crate::wire::Limits;
+use msgs::param_table::Choice;
 
 use endpoints::{make_endpoints, Endpoints};
 use intake::{CommandStream, Waited};
@@ -41,13 +45,37 @@ use services::{start_services, ControlRequest};
 
 /// What the diagnostics thread shows besides the counters; written by the
 /// tick loop only when something changes.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 struct Snapshot {
     active: String,
-    watchdog: String,
+    /// `None` before the first tick.
+    watchdog: Option<WatchdogState>,
     lost_controller: Option<String>,
+    /// The fallback the watchdog applies now (follows `ros2 param set`).
+    fallback: Fallback,
     paused: bool,
     last_event: String,
+}
+
+impl Default for Snapshot {
+    fn default() -> Self {
+        Self {
+            active: String::new(),
+            watchdog: None,
+            lost_controller: None,
+            fallback: Fallback::Zero,
+            paused: false,
+            last_event: String::new(),
+        }
+    }
+}
+
+/// The run-time watchdog parameters: the supervisor's configuration and the
+/// `fallback_damping` value a later `fallback: damp` uses.
+#[derive(Clone, Debug)]
+struct WatchdogParams {
+    cfg: WatchdogConfig,
+    damping_nm_s_per_rad: f64,
 }
 
 struct Shared {
@@ -57,7 +85,7 @@ struct Shared {
     gate: Arc<SwitchGate>,
     /// Watchdog parameters changed over the parameter service; picked up at
     /// the next tick boundary.
-    watchdog_cfg: Mutex<WatchdogConfig>,
+    watchdog: Mutex<WatchdogParams>,
     watchdog_dirty: AtomicBool,
     started: AtomicBool,
     shutdown: Arc<AtomicBool>,
@@ -95,7 +123,7 @@ struct Sim {
     log: Vec<TickRecord>,
     period: Duration,
     /// The watchdog label last shown in diagnostics.
-    last_watchdog: Option<&'static str>,
+    last_watchdog: Option<WatchdogState>,
 }
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
@@ -115,38 +143,44 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         stats: Stats::default(),
         snapshot: Mutex::new(Snapshot {
             active: cfg.active.clone(),
+            fallback: cfg.watchdog.fallback,
             ..Snapshot::default()
         }),
         sim_time_bits: AtomicU64::new(0),
         gate: Arc::clone(&gate),
-        watchdog_cfg: Mutex::new(cfg.watchdog.clone()),
+        watchdog: Mutex::new(WatchdogParams {
+            cfg: cfg.watchdog.clone(),
+            damping_nm_s_per_rad: cfg.fallback_damping,
+        }),
         watchdog_dirty: AtomicBool::new(false),
         started: AtomicBool::new(false),
         shutdown: Arc::clone(&shutdown),
     });
 
     let ctx = msgs::ros_context().context("ROS context")?;
-    let mut opts = NodeOptions::new().enable_rosout(true);
-    for (name, value) in params::declared_parameters(&cfg, joint, scenario.plant()) {
-        opts = opts.declare_parameter(name, value);
-    }
+    let opts = params::declare(
+        NodeOptions::new().enable_rosout(true),
+        &cfg,
+        scenario.plant(),
+    );
     let v_shared = Arc::clone(&shared);
     let a_shared = Arc::clone(&shared);
-    let damping = Arc::new(Mutex::new(cfg.fallback_damping));
     let opts = opts
         .parameter_validator(Box::new(move |n, v| {
             params::validate_param(&v_shared, n, v)
         }))
-        .parameter_set_action(Box::new(move |n, v| {
-            params::apply_param(&a_shared, &damping, n, v)
-        }));
+        .parameter_set_action(Box::new(move |n, v| params::apply_param(&a_shared, n, v)));
     let mut node = ctx
         .new_node(
-            NodeName::new("/", &cfg.node_name)
-                .map_err(|e| anyhow::anyhow!("bad node name '{}': {e:?}", cfg.node_name))?,
+            NodeName::new("/", &cfg.node_name).with_context(|| {
+                format!(
+                    "bad node name '{}'",
+                    msgs::param_table::truncate(&cfg.node_name, msgs::param_table::ECHO_LEN)
+                )
+            })?,
             opts,
         )
-        .map_err(|e| anyhow::anyhow!("creating node: {e}"))?;
+        .context("creating node")?;
 
     let (ep, commands) = make_endpoints(&mut node, Duration::from_secs_f64(cfg.period_s()))?;
     let (ctl_tx, ctl_rx) = smol::channel::bounded::<ControlRequest>(16);
@@ -190,12 +224,9 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     info!(
         "sim '{}' up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
         sim.cfg.node_name,
-        match sim.cfg.scenario_kind {
-            crate::config::ScenarioKind::Ankle => "ankle",
-            crate::config::ScenarioKind::FallingBody => "falling_body",
-        },
+        sim.cfg.scenario_kind.name(),
         joint,
-        sim.cfg.mode.label(),
+        sim.cfg.mode.name(),
         sim.cfg.rate_hz,
         sim.cfg.substeps,
         sim.cfg.active
@@ -224,18 +255,18 @@ impl Sim {
             Source::Held => inc(&s.stale_ticks),
             Source::Fallback => inc(&s.fallback_ticks),
         }
-        let label = d.watchdog.label();
-        // Compared locally: the snapshot mutex is taken only on a change.
-        let changed = self.last_watchdog != Some(label);
-        self.last_watchdog = Some(label);
+        // Compared locally by kind (stale 1, 2, ... is one state): the
+        // snapshot mutex is taken only on a change.
+        let state = d.watchdog;
+        let changed = self.last_watchdog.map(|w| w.label()) != Some(state.label());
+        self.last_watchdog = Some(state);
         if d.became_lost {
             inc(&s.lost_events);
-            let fb = self.cfg.fallback_name.clone();
             error!(
                 "active controller '{}' lost after {} stale ticks: applying fallback '{}'",
                 self.sup.active(),
                 self.sup.config().command_timeout_ticks,
-                fb
+                FallbackKind::of_fallback(&self.sup.config().fallback).name()
             );
             let active = self.sup.active().to_owned();
             self.shared.snapshot(|snap| {
@@ -252,8 +283,7 @@ impl Sim {
             });
         }
         if changed {
-            self.shared
-                .snapshot(|snap| snap.watchdog = label.to_owned());
+            self.shared.snapshot(|snap| snap.watchdog = Some(state));
             // Watchdog transitions are published at once, not at the next 1 Hz.
             let _ = self.diag_events.try_send(());
         }
@@ -263,11 +293,14 @@ impl Sim {
         if self.shared.watchdog_dirty.swap(false, Ordering::Acquire) {
             let cfg = self
                 .shared
-                .watchdog_cfg
+                .watchdog
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
+                .cfg
                 .clone();
+            let fallback = cfg.fallback;
             self.sup.set_config(cfg);
+            self.shared.snapshot(|snap| snap.fallback = fallback);
         }
         let stamp_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
         if let Some(ev) = self.sup.begin_tick(stamp_ns) {

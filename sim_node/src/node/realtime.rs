@@ -1,7 +1,6 @@
 //! The real-time loop: one tick per period on a fixed wall-clock grid, each
 //! waiting for the active command until the command deadline.
 
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use msgs::JointState;
@@ -40,10 +39,6 @@ impl Sim {
                 .stats
                 .tick_jitter
                 .record_us(lateness.as_micros() as u64);
-            self.shared
-                .stats
-                .max_tick_lateness_us
-                .fetch_max(lateness.as_micros() as u64, Ordering::Relaxed);
             let w = self.one_tick(commands, stream, due + deadline, None, lateness);
             if let Waited::Shutdown = w {
                 break;

@@ -1,0 +1,278 @@
+//! The controller's parameter table: every flag, params-file key and ROS 2
+//! parameter of `controller_node`, with type, default, unit, rule and access.
+//! [`crate::config`] resolves start-up values through it; the node declares
+//! the parameters with their descriptors and checks every run-time set by
+//! the same rule before the law itself validates the result.
+
+use msgs::param_table::{Access, Default, ParamKind, ParamSpec, ParamTable, Rule};
+
+/// How the node applies a value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Apply {
+    /// Read once at start-up.
+    StartUp,
+    /// Written into the law's parameters; the rebuilt law is swapped in at
+    /// the next state.
+    Law,
+}
+
+/// The names of the laws, in the order of `control::law::Law::ALL`.
+pub const LAW_NAMES: &[&str] = &["lqr", "gains", "servo", "open_loop"];
+
+/// The plant models.
+pub const SCENARIO_NAMES: &[&str] = &["ankle", "falling_body"];
+
+/// The largest control rate, Hz (the sim's limit too).
+pub const MAX_RATE_HZ: f64 = 100_000.0;
+
+// One argument per column of the table, in the column order of `ParamSpec`.
+#[allow(clippy::too_many_arguments)]
+const fn spec(
+    name: &'static str,
+    kind: ParamKind,
+    default: Default,
+    unit: &'static str,
+    description: &'static str,
+    rule: Rule,
+    access: Access,
+    declared: bool,
+    apply: Apply,
+) -> ParamSpec<Apply> {
+    ParamSpec {
+        name,
+        kind,
+        default,
+        unit,
+        description,
+        rule,
+        access,
+        declared,
+        apply,
+    }
+}
+
+const ANY: Rule = Rule::Any;
+const POSITIVE: Rule = Rule::FloatRange {
+    min: 0.0,
+    max: f64::MAX,
+    min_open: true,
+};
+
+use Access::{ReadOnly, Runtime};
+use ParamKind::{Double, DoubleArray, String as Str};
+
+/// Every parameter of `controller_node`.
+pub const TABLE: ParamTable<Apply> = ParamTable(&[
+    spec(
+        "law",
+        Str,
+        Default::Unset,
+        "",
+        "the control law (flag --law, required)",
+        Rule::OneOf(LAW_NAMES),
+        ReadOnly,
+        true,
+        Apply::StartUp,
+    ),
+    spec(
+        "controller_name",
+        Str,
+        Default::Derived("the law's name"),
+        "",
+        "node name and frame_id of the commands (flag --name)",
+        Rule::Name { empty_ok: false },
+        ReadOnly,
+        true,
+        Apply::StartUp,
+    ),
+    spec(
+        "period_s",
+        Double,
+        Default::Derived("1 / rate_hz"),
+        "s",
+        "design period of the law; in a params file it must match rate_hz",
+        POSITIVE,
+        ReadOnly,
+        true,
+        Apply::StartUp,
+    ),
+    spec(
+        "rate_hz",
+        Double,
+        Default::Double(30.0),
+        "Hz",
+        "control rate (the design period is 1/rate)",
+        Rule::FloatRange {
+            min: 0.0,
+            max: MAX_RATE_HZ,
+            min_open: true,
+        },
+        ReadOnly,
+        false,
+        Apply::StartUp,
+    ),
+    spec(
+        "scenario",
+        Str,
+        Default::Str("ankle"),
+        "",
+        "plant model for the design",
+        Rule::OneOf(SCENARIO_NAMES),
+        ReadOnly,
+        false,
+        Apply::StartUp,
+    ),
+    spec(
+        "joint",
+        Str,
+        Default::Unset,
+        "",
+        "only answer states of this joint (unset: any one-joint state)",
+        Rule::Name { empty_ok: false },
+        ReadOnly,
+        false,
+        Apply::StartUp,
+    ),
+    spec(
+        "k",
+        DoubleArray,
+        Default::Derived("gains: 320, 25; lqr: computed by dlqr"),
+        "N·m/rad, N·m·s/rad",
+        "state-feedback gain K1, K2 (u = -K·x); for lqr it is computed from q, r and the plant",
+        Rule::ArrayLen(&[2]),
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "q",
+        DoubleArray,
+        Default::Derived("the law's default"),
+        "",
+        "LQR state weight: q11, q22 (diagonal) or q11, q12, q21, q22",
+        Rule::ArrayLen(&[2, 4]),
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "r",
+        Double,
+        Default::Derived("the law's default"),
+        "",
+        "LQR input weight (> 0)",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "s",
+        Double,
+        Default::Derived("the law's default"),
+        "1/s",
+        "servo gain (v = s·(q_d - q)); stable only for s·h < 2",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "servo_max_torque_nm",
+        Double,
+        Default::Derived("the law's default"),
+        "N·m",
+        "servo motor max torque",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "target_rad",
+        Double,
+        Default::Double(0.0),
+        "rad",
+        "target angle",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "torque_limit_nm",
+        Double,
+        Default::Double(0.0),
+        "N·m",
+        "symmetric torque limit of the torque laws (0: none)",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "mass_kg",
+        Double,
+        Default::Derived("the ankle plant's default"),
+        "kg",
+        "ankle plant: mass",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "length_m",
+        Double,
+        Default::Derived("the ankle plant's default"),
+        "m",
+        "ankle plant: length",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "gravity",
+        Double,
+        Default::Derived("the ankle plant's default"),
+        "m/s^2",
+        "ankle plant: gravity",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "b",
+        Double,
+        Default::Derived("1"),
+        "rad/(s^2·N·m)",
+        "falling_body plant: input gain",
+        ANY,
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+]);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn law_names_are_the_laws() {
+        let names: Vec<&str> = control::law::Law::ALL.iter().map(|l| l.as_str()).collect();
+        assert_eq!(names, LAW_NAMES);
+    }
+
+    #[test]
+    fn rate_has_a_range() {
+        let e = TABLE
+            .spec("rate_hz")
+            .check(&ros2_client::ParameterValue::Double(1e9))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rate_hz") && e.contains("100000"), "{e}");
+    }
+}
