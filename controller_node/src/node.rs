@@ -112,9 +112,9 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         .context("creating node")?;
 
     let topic = |node: &mut ros2_client::Node, name: &str, ty, q: &ros2_client::QosProfile| {
-        let n = Name::parse(name).map_err(|e| anyhow::anyhow!("{name}: {e:?}"))?;
+        let n = Name::parse(name).with_context(|| format!("topic {name}"))?;
         node.create_topic(&n, ty, q)
-            .map_err(|e| anyhow::anyhow!("{name}: {e:?}"))
+            .with_context(|| format!("topic {name}"))
     };
     let t = topic(
         &mut node,
@@ -124,7 +124,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     )?;
     let states = node
         .create_subscription::<JointState>(&t, Some(qos::state()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/joint_states subscription")?;
     let t = topic(
         &mut node,
         topics::JOINT_COMMAND,
@@ -133,7 +133,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     )?;
     let commands: Publisher<JointState> = node
         .create_publisher(&t, Some(qos::command()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/joint_command publisher")?;
     let t = topic(
         &mut node,
         topics::ACTIVE_CONTROLLER,
@@ -142,7 +142,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     )?;
     let active_sub = node
         .create_subscription::<StringMsg>(&t, Some(qos::active_controller()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/active_controller subscription")?;
 
     msgs::context::spawn_spinner(&mut node)?;
     shared.started.store(true, Ordering::Release);

@@ -221,8 +221,7 @@ impl<A> ParamSpec<A> {
             (Rule::FloatRange { min, max, min_open }, V::Double(d))
                 if *d > max || *d < min || (min_open && *d == min) =>
             {
-                let lo = if min_open { "(" } else { "[" };
-                Err(self.err(format!("must be in {lo}{min}, {max}], got {d}")))
+                Err(self.err(format!("must be {}, got {d}", range_text(min, max, min_open))))
             }
             (Rule::OneOf(names), V::String(s)) if !names.contains(&s.as_str()) => {
                 Err(self.err(format!(
@@ -346,11 +345,7 @@ impl<A> ParamSpec<A> {
                     to_value: max,
                     step: 0.0,
                 },
-                if min_open {
-                    format!("must be > {min}")
-                } else {
-                    String::new()
-                },
+                format!("must be {}", range_text(min, max, min_open)),
             ),
             Rule::OneOf(names) => (
                 NumericRange::NotSpecified,
@@ -388,6 +383,16 @@ impl<A> ParamSpec<A> {
             dynamic_typing: false,
             range,
         }
+    }
+}
+
+/// `[min, max]`, `(min, max]`, `>= min` or `> min` (no upper limit).
+fn range_text(min: f64, max: f64, min_open: bool) -> String {
+    match (max == f64::MAX, min_open) {
+        (true, true) => format!("> {min}"),
+        (true, false) => format!(">= {min}"),
+        (false, true) => format!("in ({min}, {max}]"),
+        (false, false) => format!("in [{min}, {max}]"),
     }
 }
 

@@ -60,15 +60,22 @@ fn upper_edge(b: usize) -> u64 {
 /// A snapshot of the quantiles, µs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Quantiles {
+    /// Samples recorded.
     pub count: u64,
+    /// 50th percentile, µs.
     pub p50_us: u64,
+    /// 99th percentile, µs.
     pub p99_us: u64,
+    /// 99.9th percentile, µs.
     pub p999_us: u64,
+    /// Largest sample (exact), µs.
     pub max_us: u64,
+    /// Mean, µs.
     pub mean_us: f64,
 }
 
 impl LatencyHistogram {
+    /// Record one duration, µs (two relaxed atomic adds and a max).
     pub fn record_us(&self, us: u64) {
         self.buckets[bucket_of(us)].fetch_add(1, Ordering::Relaxed);
         self.count.fetch_add(1, Ordering::Relaxed);
@@ -76,6 +83,7 @@ impl LatencyHistogram {
         self.max_us.fetch_max(us, Ordering::Relaxed);
     }
 
+    /// The quantiles of what was recorded so far.
     pub fn quantiles(&self) -> Quantiles {
         let counts: Vec<u64> = self
             .buckets
@@ -135,6 +143,7 @@ pub enum Reject {
 }
 
 impl Reject {
+    /// Every reason, in the order of the diagnostics keys.
     pub const ALL: [Reject; 10] = [
         Reject::Undecodable,
         Reject::BadLength,
@@ -148,6 +157,7 @@ impl Reject {
         Reject::Late,
     ];
 
+    /// The reason's name in the diagnostics keys (`rejected_command_<label>`).
     pub fn label(&self) -> &'static str {
         match self {
             Reject::Undecodable => "undecodable",
@@ -168,20 +178,31 @@ impl Reject {
 /// synchronisation).
 #[derive(Default)]
 pub struct Stats {
+    /// Ticks done.
     pub ticks: AtomicU64,
+    /// Ticks that ended after the next one was due (real-time mode).
     pub overruns: AtomicU64,
+    /// Ticks that held the active controller's last command.
     pub stale_ticks: AtomicU64,
+    /// Ticks that applied the fallback.
     pub fallback_ticks: AtomicU64,
+    /// Active controller's commands applied.
     pub applied_commands: AtomicU64,
+    /// Valid commands of standby controllers.
     pub standby_commands: AtomicU64,
+    /// Impulses applied (topic and schedule).
     pub impulses_applied: AtomicU64,
+    /// Times the active controller was declared lost.
     pub lost_events: AtomicU64,
+    /// Switches of the active controller.
     pub switches: AtomicU64,
     /// Publishes that failed (a reliable writer still full after its wait).
     pub publish_failures: AtomicU64,
     rejected_commands: [AtomicU64; 10],
     rejected_impulses: [AtomicU64; 10],
+    /// State publish → accepted active command, µs.
     pub command_latency: LatencyHistogram,
+    /// Tick start after its grid time, µs.
     pub tick_jitter: LatencyHistogram,
 }
 
@@ -189,18 +210,23 @@ impl Stats {
     fn idx(r: Reject) -> usize {
         Reject::ALL.iter().position(|x| *x == r).unwrap_or(0)
     }
+    /// Count a rejected command.
     pub fn reject_command(&self, r: Reject) {
         self.rejected_commands[Self::idx(r)].fetch_add(1, Ordering::Relaxed);
     }
+    /// Count a rejected impulse.
     pub fn reject_impulse(&self, r: Reject) {
         self.rejected_impulses[Self::idx(r)].fetch_add(1, Ordering::Relaxed);
     }
+    /// Commands rejected for `r`.
     pub fn rejected_commands(&self, r: Reject) -> u64 {
         self.rejected_commands[Self::idx(r)].load(Ordering::Relaxed)
     }
+    /// Impulses rejected for `r`.
     pub fn rejected_impulses(&self, r: Reject) -> u64 {
         self.rejected_impulses[Self::idx(r)].load(Ordering::Relaxed)
     }
+    /// Commands and impulses rejected, all reasons.
     pub fn rejected_total(&self) -> u64 {
         Reject::ALL
             .iter()

@@ -14,6 +14,7 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// A grid whose tick 0 is due at `start`, one tick per `period`.
     pub fn new(start: Instant, period: Duration) -> Self {
         Self { start, period }
     }
@@ -30,6 +31,7 @@ impl Grid {
         now.saturating_duration_since(self.due(k))
     }
 
+    /// The grid's period.
     pub fn period(&self) -> Duration {
         self.period
     }

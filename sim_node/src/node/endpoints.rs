@@ -4,6 +4,8 @@
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use anyhow::Context as _;
+
 use msgs::{qos, topics, Clock, Header, JointState, RosMessage, StringMsg, WrenchStamped};
 use ros2_client::{Name, Node, Publisher, Subscription};
 use tracing::warn;
@@ -35,30 +37,30 @@ pub(super) fn make_endpoints(
         name: &str,
         q: &ros2_client::QosProfile,
     ) -> anyhow::Result<ros2_client::dds::rustdds::Topic> {
-        let n = Name::parse(name).map_err(|e| anyhow::anyhow!("topic {name}: {e:?}"))?;
+        let n = Name::parse(name).with_context(|| format!("topic {name}"))?;
         node.create_topic(&n, M::type_name(), q)
-            .map_err(|e| anyhow::anyhow!("topic {name}: {e:?}"))
+            .with_context(|| format!("topic {name}"))
     }
     let t = topic::<JointState>(node, topics::JOINT_STATES, &qos::state())?;
     let states = node
         .create_publisher(&t, Some(on_tick(qos::state())))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/joint_states publisher")?;
     let t = topic::<Clock>(node, topics::CLOCK, &qos::clock())?;
     let clock = node
         .create_publisher(&t, Some(on_tick(qos::clock())))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/clock publisher")?;
     let t = topic::<StringMsg>(node, topics::ACTIVE_CONTROLLER, &qos::active_controller())?;
     let active = node
         .create_publisher(&t, Some(qos::active_controller()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/active_controller publisher")?;
     let t = topic::<JointState>(node, topics::JOINT_COMMAND, &qos::command())?;
     let commands: Subscription<JointState> = node
         .create_subscription(&t, Some(qos::command()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/joint_command subscription")?;
     let t = topic::<WrenchStamped>(node, topics::IMPULSE, &qos::impulse())?;
     let impulses = node
         .create_subscription(&t, Some(qos::impulse()))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        .context("/impulse subscription")?;
     Ok((
         Endpoints {
             states,

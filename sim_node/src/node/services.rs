@@ -43,9 +43,8 @@ pub(super) fn start_services(
     node_name: &str,
     ctl: smol::channel::Sender<ControlRequest>,
 ) -> anyhow::Result<()> {
-    let sname = |s: &str| {
-        Name::new(&format!("/{node_name}"), s).map_err(|e| anyhow::anyhow!("service {s}: {e:?}"))
-    };
+    let sname =
+        |s: &str| Name::new(&format!("/{node_name}"), s).with_context(|| format!("service {s}"));
     let pause = node
         .create_server::<<SetBool as RosService>::Request, <SetBool as RosService>::Response>(
             ServiceMapping::Enhanced,
@@ -54,7 +53,7 @@ pub(super) fn start_services(
             qos::service(),
             qos::service(),
         )
-        .map_err(|e| anyhow::anyhow!("pause service: {e:?}"))?;
+        .context("pause service")?;
     let step = node
         .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
             ServiceMapping::Enhanced,
@@ -63,7 +62,7 @@ pub(super) fn start_services(
             qos::service(),
             qos::service(),
         )
-        .map_err(|e| anyhow::anyhow!("step service: {e:?}"))?;
+        .context("step service")?;
     let reset = node
         .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
             ServiceMapping::Enhanced,
@@ -72,7 +71,7 @@ pub(super) fn start_services(
             qos::service(),
             qos::service(),
         )
-        .map_err(|e| anyhow::anyhow!("reset service: {e:?}"))?;
+        .context("reset service")?;
 
     std::thread::Builder::new()
         .name("sim-services".into())
