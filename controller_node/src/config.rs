@@ -8,8 +8,9 @@ use std::path::PathBuf;
 use clap::Parser;
 use control::law::{build, ControlError, Law, LawParams};
 use control::model::Plant;
-use msgs::param_table::{ParamError, ParamSpec};
+use msgs::param_table::{Choice, ParamError, ParamSpec};
 use msgs::params::ParamsFileError;
+use msgs::scenario::ScenarioKind;
 use ros2_client::ParameterValue;
 
 use crate::params::{Apply, LAW_NAMES, TABLE};
@@ -60,8 +61,8 @@ pub struct Cli {
     #[arg(long)]
     pub torque_limit_nm: Option<f64>,
     /// Plant model for the LQR design: ankle | falling_body.
-    #[arg(long)]
-    pub scenario: Option<String>,
+    #[arg(long, value_parser = msgs::param_table::choice_parser::<ScenarioKind>())]
+    pub scenario: Option<ScenarioKind>,
     /// Ankle mass, kg.
     #[arg(long)]
     pub mass_kg: Option<f64>,
@@ -367,17 +368,14 @@ impl ControllerConfig {
         }
 
         let mut params = LawParams::default();
-        let scenario = cli
-            .scenario
-            .clone()
-            .or_else(|| file_str("scenario"))
-            .unwrap_or_else(|| "ankle".into());
-        TABLE
-            .spec("scenario")
-            .check(&ParameterValue::String(scenario.clone()))?;
-        params.plant = match scenario.as_str() {
-            "falling_body" => Plant::FallingBody { b: 1.0 },
-            _ => Plant::default(),
+        let scenario = match (cli.scenario, given.get("scenario")) {
+            (Some(k), _) => k,
+            (None, Some(v)) => ScenarioKind::of("scenario", v)?,
+            (None, None) => ScenarioKind::Ankle,
+        };
+        params.plant = match scenario {
+            ScenarioKind::Ankle => Plant::default(),
+            ScenarioKind::FallingBody => Plant::FallingBody { b: 1.0 },
         };
         let rate = cli.rate_hz.or(file_f64("rate_hz"));
         if let Some(r) = rate {

@@ -4,7 +4,8 @@
 //! the parameters with their descriptors and checks every run-time set by
 //! the same rule before the law itself validates the result.
 
-use msgs::param_table::{Access, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::param_table::{Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::scenario::ScenarioKind;
 
 /// How the node applies a value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,9 +19,6 @@ pub enum Apply {
 
 /// The names of the laws, in the order of `control::law::Law::ALL`.
 pub const LAW_NAMES: &[&str] = &["lqr", "gains", "servo", "open_loop"];
-
-/// The plant models.
-pub const SCENARIO_NAMES: &[&str] = &["ankle", "falling_body"];
 
 /// The largest control rate, Hz (the sim's limit too).
 pub const MAX_RATE_HZ: f64 = 100_000.0;
@@ -117,7 +115,7 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         Default::Str("ankle"),
         "",
         "plant model for the design",
-        Rule::OneOf(SCENARIO_NAMES),
+        Rule::OneOf(ScenarioKind::NAMES),
         ReadOnly,
         false,
         Apply::StartUp,

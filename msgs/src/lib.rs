@@ -12,7 +12,8 @@
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
 //!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
-//!   the declarative parameter tables of the nodes ([`param_table`]), the `/diagnostics` key
+//!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
+//!   ([`scenario`]), the `/diagnostics` key
 //!   names ([`diagnostics`]), the nodes' log setup ([`logging`]) and flag parsing ([`cli`]);
 //!   input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
@@ -27,6 +28,7 @@ pub mod logging;
 pub mod param_table;
 pub mod params;
 pub mod qos;
+pub mod scenario;
 pub mod time;
 pub mod types;
 

@@ -33,29 +33,7 @@ impl Choice for Mode {
     const NAMES: &'static [&'static str] = &["realtime", "lockstep"];
 }
 
-/// Which experiment of the paper to simulate.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ScenarioKind {
-    /// The inverted-pendulum ankle; joint `ankle`.
-    Ankle,
-    /// The falling body; joint `hip`.
-    FallingBody,
-}
-
-impl Choice for ScenarioKind {
-    const ALL: &'static [Self] = &[ScenarioKind::Ankle, ScenarioKind::FallingBody];
-    const NAMES: &'static [&'static str] = &["ankle", "falling_body"];
-}
-
-impl ScenarioKind {
-    /// The joint the scenario publishes (`joint_name`).
-    pub fn joint_name(self) -> &'static str {
-        match self {
-            ScenarioKind::Ankle => msgs::joints::ANKLE,
-            ScenarioKind::FallingBody => msgs::joints::HIP,
-        }
-    }
-}
+pub use msgs::scenario::ScenarioKind;
 
 /// What the sim applies when the active controller is lost.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
