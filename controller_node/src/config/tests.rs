@@ -1,0 +1,151 @@
+//! Unit tests of the configuration: defaults, precedence, the table's rules at start-up, params files.
+
+use super::*;
+
+fn cli(law: &str) -> Cli {
+    Cli {
+        law: Some(law.parse().unwrap()),
+        ..Cli::default()
+    }
+}
+
+#[test]
+fn defaults_name_after_the_law() {
+    let c = ControllerConfig::resolve(&cli("gains")).unwrap();
+    assert_eq!(c.name, "gains");
+    assert_eq!(c.params.k, [320.0, 25.0]);
+    assert!((c.params.period_s - 1.0 / 30.0).abs() < 1e-15);
+}
+
+#[test]
+fn unknown_law_lists_the_valid_ones() {
+    let e = Cli::try_parse_from(["controller_node", "--law", "pid"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lqr") && e.contains("open_loop"), "{e}");
+}
+
+#[test]
+fn an_lqr_rate_out_of_range_says_so() {
+    let mut c = cli("lqr");
+    c.rate_hz = Some(1e9);
+    let e = ControllerConfig::resolve(&c).unwrap_err().to_string();
+    assert!(e.contains("rate_hz") && e.contains("must be in"), "{e}");
+    assert!(!e.contains("stabilis"), "{e}");
+}
+
+fn with_file(c: Cli, yaml: &str, tag: &str) -> Result<ControllerConfig, ConfigError> {
+    let dir = std::env::temp_dir().join(format!("ctlcfg-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("p.yaml");
+    std::fs::write(&p, yaml).unwrap();
+    let r = ControllerConfig::resolve(&Cli {
+        params_file: Some(p),
+        ..c
+    });
+    std::fs::remove_dir_all(dir).ok();
+    r
+}
+
+#[test]
+fn a_dump_of_the_declared_parameters_is_accepted() {
+    for law in ["lqr", "gains", "servo", "open_loop"] {
+        let c = ControllerConfig::resolve(&cli(law)).unwrap();
+        let k = build(c.law, &c.params)
+            .unwrap()
+            .gain()
+            .unwrap_or(c.params.k);
+        let mut yaml = format!("/{law}:\n  ros__parameters:\n    use_sim_time: false\n");
+        for (spec, v) in declared(&c, k) {
+            let v = match v {
+                ParameterValue::Double(d) => format!("{d:?}"),
+                ParameterValue::String(s) => format!("'{s}'"),
+                ParameterValue::DoubleArray(a) => format!("{a:?}"),
+                other => panic!("{other:?}"),
+            };
+            yaml.push_str(&format!("    {}: {v}\n", spec.name));
+        }
+        let back = with_file(cli(law), &yaml, law).unwrap_or_else(|e| panic!("{yaml}\n{e}"));
+        assert_eq!(back.params.period_s, c.params.period_s);
+        assert!(!back.use_sim_time);
+    }
+    let e = with_file(
+        cli("lqr"),
+        "lqr:\n  ros__parameters:\n    k: [1.0, 2.0]\n",
+        "lqrk",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("derived"), "{e}");
+    let c = with_file(
+        cli("gains"),
+        "gains:\n  ros__parameters:\n    use_sim_time: true\n",
+        "ust",
+    )
+    .unwrap();
+    assert!(c.use_sim_time);
+}
+
+#[test]
+fn flags_are_validated() {
+    let mut c = cli("gains");
+    c.k = Some("1,2,3".into());
+    assert!(ControllerConfig::resolve(&c)
+        .unwrap_err()
+        .to_string()
+        .contains("'k'"));
+    let mut c = cli("lqr");
+    c.r = Some(-1.0);
+    assert!(ControllerConfig::resolve(&c).is_err());
+    let mut c = cli("servo");
+    c.s = Some(90.0);
+    assert!(
+        ControllerConfig::resolve(&c).is_err(),
+        "s·h ≥ 2 must be refused"
+    );
+    let mut c = cli("gains");
+    c.name = Some("bad name".into());
+    assert!(ControllerConfig::resolve(&c).is_err());
+}
+
+#[test]
+fn parameter_sets_are_validated_by_building_the_law() {
+    let c = ControllerConfig::resolve(&cli("gains")).unwrap();
+    let p = apply_parameter(
+        Law::Gains,
+        &c.params,
+        "k",
+        &ParameterValue::DoubleArray(vec![100.0, 20.0]),
+    )
+    .unwrap();
+    assert_eq!(p.k, [100.0, 20.0]);
+    assert!(apply_parameter(
+        Law::Gains,
+        &c.params,
+        "k",
+        &ParameterValue::DoubleArray(vec![1.0])
+    )
+    .is_err());
+    assert!(apply_parameter(
+        Law::Gains,
+        &c.params,
+        "k",
+        &ParameterValue::DoubleArray(vec![f64::NAN, 1.0])
+    )
+    .is_err());
+    assert!(apply_parameter(
+        Law::Lqr,
+        &c.params,
+        "k",
+        &ParameterValue::DoubleArray(vec![1.0, 1.0])
+    )
+    .is_err());
+    assert!(apply_parameter(Law::Lqr, &c.params, "r", &ParameterValue::Double(0.0)).is_err());
+    assert!(apply_parameter(
+        Law::Gains,
+        &c.params,
+        "law",
+        &ParameterValue::String("lqr".into())
+    )
+    .is_err());
+}
