@@ -4,8 +4,9 @@
 //! [`supervisor`] (which controller's command is applied, the watchdog),
 //! [`timing`] (the fixed tick grid), [`stats`] (counters and latency
 //! histograms), [`schedule`] (`--impulse-at`) and [`config`] (flags and the
-//! params YAML, through the parameter table [`params`]). [`wire`] validates decoded messages; [`node`] is the thin
-//! adapter that connects all of it to DDS through `ros2-client`.
+//! params YAML, through the parameter table [`params`]). [`wire`] validates
+//! decoded messages; [`node`] is the thin adapter that connects all of it to
+//! DDS through `ros2-client`.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
