@@ -23,6 +23,7 @@ pub mod definitions;
 pub mod logging;
 pub mod params;
 pub mod qos;
+pub mod ros_args;
 pub mod time;
 pub mod types;
 
