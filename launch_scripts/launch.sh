@@ -3,24 +3,33 @@
 # (default 0). Ctrl-C (or SIGTERM) stops them all; if any of them dies, the
 # rest are stopped too.
 #
-#   launch_scripts/launch.sh [--active NAME] [--controllers "lqr gains open_loop"] [-- SIM_ARGS...]
+#   launch_scripts/launch.sh [--active NAME] [--controllers "lqr gains open_loop"]
+#                            [--robots N] [-- SIM_ARGS...]
 #
 # Each controller is "law" or "law:name" (e.g. "gains:stiff"); extra
 # controller flags go in CONTROLLER_ARGS_<name> (e.g. CONTROLLER_ARGS_stiff="--k 500,40").
+# --robots N starts N robots side by side on the one domain, robot K in the
+# namespace /robotK (a sim and all the controllers each, every node started
+# with `--ros-args -r __ns:=/robotK`); without it, one robot in the root namespace.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${STACK_BIN_DIR:-$repo/target/release}"
 active="lqr"
 controllers="lqr gains open_loop"
+robots=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --active) active="$2"; shift 2 ;;
     --controllers) controllers="$2"; shift 2 ;;
+    --robots) robots="$2"; shift 2 ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "launch.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
+if [ -n "$robots" ] && { [[ "$robots" == *[!0-9]* ]] || [ "$robots" -lt 1 ]; }; then
+  echo "launch.sh: --robots needs a positive integer, got '$robots'" >&2; exit 2
+fi
 export ROS_DISTRO="${ROS_DISTRO:-kilted}"
 pids=()
 cleanup() {
@@ -35,13 +44,25 @@ cleanup() {
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-for c in $controllers; do
-  law="${c%%:*}"; name="${c#*:}"
-  var="CONTROLLER_ARGS_${name}"
-  # shellcheck disable=SC2086
-  "$bin/controller_node" --law "$law" --name "$name" ${!var:-} & pids+=($!)
-done
-"$bin/sim_node" --active "$active" "$@" & sim=$!; pids+=($sim)
+# start_robot NS: one sim and its controllers; NS empty = the root namespace
+# (no ROS arguments at all), else "/robotK".
+start_robot() {
+  local ros=()
+  if [ -n "$1" ]; then ros=(--ros-args -r "__ns:=$1"); fi
+  for c in $controllers; do
+    law="${c%%:*}"; name="${c#*:}"
+    var="CONTROLLER_ARGS_${name}"
+    # shellcheck disable=SC2086
+    "$bin/controller_node" --law "$law" --name "$name" ${!var:-} ${ros[@]+"${ros[@]}"} & pids+=($!)
+  done
+  "$bin/sim_node" --active "$active" ${sim_args[@]+"${sim_args[@]}"} ${ros[@]+"${ros[@]}"} & pids+=($!)
+}
+sim_args=("$@")
+if [ -z "$robots" ]; then
+  start_robot ""
+else
+  for k in $(seq 1 "$robots"); do start_robot "/robot$k"; done
+fi
 # Stop everything when any child exits (wait -n returns on the first one).
 set +e
 wait -n "${pids[@]}"
