@@ -10,7 +10,8 @@
 # controller flags go in CONTROLLER_ARGS_<name> (e.g. CONTROLLER_ARGS_stiff="--k 500,40").
 # --robots N starts N robots side by side on the one domain, robot K in the
 # namespace /robotK (a sim and all the controllers each, every node started
-# with `--ros-args -r __ns:=/robotK`); without it, one robot in the root namespace.
+# with `--ros-args -r __ns:=/robotK`; each sim's clock goes to /robotK/clock, as
+# N sims have N time bases); without it, one robot in the root namespace.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${STACK_BIN_DIR:-$repo/target/release}"
@@ -48,14 +49,15 @@ trap 'exit 130' INT TERM
 # (no ROS arguments at all), else "/robotK".
 start_robot() {
   local ros=()
-  if [ -n "$1" ]; then ros=(--ros-args -r "__ns:=$1"); fi
+  local clock=()
+  if [ -n "$1" ]; then ros=(--ros-args -r "__ns:=$1"); clock=(-r "/clock:=$1/clock"); fi
   for c in $controllers; do
     law="${c%%:*}"; name="${c#*:}"
     var="CONTROLLER_ARGS_${name}"
     # shellcheck disable=SC2086
     "$bin/controller_node" --law "$law" --name "$name" ${!var:-} ${ros[@]+"${ros[@]}"} & pids+=($!)
   done
-  "$bin/sim_node" --active "$active" ${sim_args[@]+"${sim_args[@]}"} ${ros[@]+"${ros[@]}"} & pids+=($!)
+  "$bin/sim_node" --active "$active" ${sim_args[@]+"${sim_args[@]}"} ${ros[@]+"${ros[@]}"} ${clock[@]+"${clock[@]}"} & pids+=($!)
 }
 sim_args=("$@")
 if [ -z "$robots" ]; then
