@@ -413,3 +413,31 @@ fn own_flag_against_param_later_wins() {
         "the later -p wins"
     );
 }
+
+#[test]
+fn resolved_names_map_to_the_rmw_dds_names_in_ros2_client() {
+    // The nodes hand ros2-client absolute names; its DDS names must then be rmw's.
+    use ros2_client::{Name, NodeName};
+    let ros = split("--ros-args -r __ns:=/robot1").unwrap().ros;
+    let id = ros.node_identity("/", "sim").unwrap();
+    let node = NodeName::new(&id.namespace, &id.name).unwrap();
+    assert_eq!(node.fully_qualified_name(), id.fqn());
+    let cases = [
+        ("rt", "joint_states", "", "rt/robot1/joint_states"),
+        ("rt", "/clock", "", "rt/clock"),
+        ("rq", "~/pause", "Request", "rq/robot1/sim/pauseRequest"),
+        (
+            "rr",
+            "~/get_parameters",
+            "Reply",
+            "rr/robot1/sim/get_parametersReply",
+        ),
+    ];
+    for (prefix, name, suffix, want) in cases {
+        let full = ros.resolve_topic(&id, name).unwrap();
+        let dds = Name::parse(&full)
+            .unwrap()
+            .to_dds_name(prefix, &node, suffix);
+        assert_eq!(dds, want, "{name}");
+    }
+}
