@@ -28,6 +28,7 @@ pub mod logging;
 pub mod param_table;
 pub mod params;
 pub mod qos;
+pub mod ros_args;
 pub mod scenario;
 pub mod time;
 pub mod types;
