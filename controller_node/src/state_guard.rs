@@ -29,12 +29,16 @@ pub const INSTANCE_SEPARATOR: char = '@';
 pub enum Admit {
     /// Answer it.
     Answer,
-    /// Answer it: it is the first state of a newly followed instance
-    /// (`from`: the instance followed before, if any).
-    Follow { from: Option<String> },
-    /// Do not answer: another instance is followed and alive. `first` is
-    /// true for the first refusal of an episode (log it then, once).
-    Refuse { first: bool },
+    /// Answer it: it is the first state of a newly followed instance.
+    Follow {
+        /// The instance followed before, if any.
+        from: Option<String>,
+    },
+    /// Do not answer: another instance is followed and alive.
+    Refuse {
+        /// True for the first refusal of an episode (log it then, once).
+        first: bool,
+    },
     /// Do not answer: the frame_id cannot be an instance (too long, control
     /// characters, or contains the separator).
     Malformed,

@@ -246,7 +246,7 @@ impl SimConfig {
                     "substeps" => Integer(i64::from(self.substeps)),
                     "command_deadline_ms" => Double(self.command_deadline_s * 1000.0),
                     "lockstep_timeout_ms" => Double(self.lockstep_timeout_s * 1000.0),
-                    "joint_name" => S(self.scenario_kind.joint_name().into()),
+                    "joint_name" => S(msgs::scenario::joint_name(self.scenario_kind).into()),
                     "erp" => Double(common.erp),
                     "cfm" => Double(common.cfm),
                     "stepper" => S(match common.stepper {
@@ -405,13 +405,13 @@ fn check_derived(
     scenario: &ScenarioConfig,
 ) -> Result<(), ConfigError> {
     if let Some(j) = src.string("joint_name")? {
-        if j != kind.joint_name() {
+        if j != msgs::scenario::joint_name(kind) {
             return Err(bad(
                 "joint_name",
                 format!(
                     "'{j}' does not match the {} scenario's joint '{}' (it is derived; remove it or make it match)",
                     kind.name(),
-                    kind.joint_name()
+                    msgs::scenario::joint_name(kind)
                 ),
             ));
         }
