@@ -102,7 +102,6 @@ def test_controller_parameters_are_described(stack, ros):
     assert "lqr" in d["law"].additional_constraints
 
 
-@pytest.mark.xfail(reason="large service replies: fixed by the dds patch", strict=False)
 def test_all_sim_parameters_are_described_in_one_request(stack, ros):
     stack.sim()
     names = sorted(ros.list_params("/sim"))
