@@ -48,8 +48,11 @@ pub struct FigReport {
     pub id: String,
     /// Files written.
     pub files: Vec<PathBuf>,
-    /// The numbers behind it, one per line.
+    /// The numbers behind it, one per line: a function of the code alone, so the same on every
+    /// run and machine (they go into `numbers.txt`, which a test compares with the committed one).
     pub lines: Vec<String>,
+    /// What this run cost (wall times, threads): printed, but not part of the numbers.
+    pub timing: Vec<String>,
 }
 
 impl FigReport {
@@ -58,6 +61,7 @@ impl FigReport {
             id: id.to_string(),
             files: Vec::new(),
             lines: Vec::new(),
+            timing: Vec::new(),
         }
     }
     fn say(&mut self, s: impl Into<String>) {
@@ -770,7 +774,7 @@ fn fig11(out: &Path) -> Result<FigReport> {
         .filter(|r| !r.theory_stable && r.stable)
         .map(|r| format!("[{:.0}, {:.1}]", r.k1, r.k2))
         .collect();
-    rep.say(format!(
+    rep.timing.push(format!(
         "{n} runs × {} s sim in {:.3} s wall ({} threads, {:.3} s including the analysis)",
         res.duration_s,
         res.wall_s,
@@ -813,6 +817,33 @@ fn fig11(out: &Path) -> Result<FigReport> {
         ));
     }
     Ok(rep)
+}
+
+/// The file next to the figures that holds their numbers ([`numbers_text`]).
+pub const NUMBERS_FILE: &str = "numbers.txt";
+
+/// The numbers of `reports` as one text: each figure's id, then its lines indented. Only
+/// [`FigReport::lines`], never the timing, so the text is the same on every run.
+pub fn numbers_text(reports: &[FigReport]) -> String {
+    let mut s = String::new();
+    for r in reports {
+        s.push_str(&r.id);
+        s.push('\n');
+        for l in &r.lines {
+            s.push_str("  ");
+            s.push_str(l);
+            s.push('\n');
+        }
+    }
+    s
+}
+
+/// Write [`numbers_text`] of `reports` to `out/numbers.txt`; returns its path.
+pub fn write_numbers(reports: &[FigReport], out: &Path) -> Result<PathBuf> {
+    let path = out.join(NUMBERS_FILE);
+    std::fs::write(&path, numbers_text(reports))
+        .map_err(crate::io_err(format!("write {}", path.display())))?;
+    Ok(path)
 }
 
 /// Produce figure `id` (one of [`FIGURES`]) into `out`.

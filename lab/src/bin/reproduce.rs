@@ -1,13 +1,16 @@
 //! `reproduce figN|all [--out DIR]`: regenerate the paper's figures (2, 4, 7, 8, 9, 10, 11) from
 //! the discrete theory and in-process lockstep runs; each writes `DIR/figN.png` (Fig 11 also
-//! `DIR/fig11_sweep.csv`) and prints the numbers behind it. Bad input: one line, exit 2.
+//! `DIR/fig11_sweep.csv`) and prints the numbers behind it; `DIR/numbers.txt` gets those numbers
+//! (without the wall times), the text a test compares with the committed `docs/figures/`.
+//! A progress bar on stderr when it is a terminal. Bad input: one line, exit 2.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use lab::figures::{reproduce, FIGURES};
+use indicatif::{ProgressBar, ProgressStyle};
+use lab::figures::{reproduce, write_numbers, FIGURES};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -51,18 +54,39 @@ fn main() -> ExitCode {
             );
         }
     }
+    // `ProgressBar::new` draws on stderr and hides itself when stderr is not a terminal.
+    let bar = ProgressBar::new(ids.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let mut reports = Vec::with_capacity(ids.len());
     for id in &ids {
+        bar.set_message(id.clone());
         match reproduce(id, &cli.out) {
             Ok(rep) => {
                 let files: Vec<String> =
                     rep.files.iter().map(|p| p.display().to_string()).collect();
-                println!("{} → {}", rep.id, files.join(", "));
-                for l in &rep.lines {
-                    println!("  {l}");
-                }
+                bar.suspend(|| {
+                    println!("{} → {}", rep.id, files.join(", "));
+                    for l in rep.lines.iter().chain(&rep.timing) {
+                        println!("  {l}");
+                    }
+                });
+                reports.push(rep);
+                bar.inc(1);
             }
-            Err(e) => return lab::report_error("reproduce", &e),
+            Err(e) => {
+                bar.abandon();
+                return lab::report_error("reproduce", &e);
+            }
         }
+    }
+    bar.finish_and_clear();
+    match write_numbers(&reports, &cli.out) {
+        Ok(p) => println!("numbers → {}", p.display()),
+        Err(e) => return lab::report_error("reproduce", &e),
     }
     ExitCode::SUCCESS
 }
