@@ -14,7 +14,7 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 "$repo/launch_scripts/setup.sh"
-bin="$repo/target/release"
+bin="${CARGO_TARGET_DIR:-$repo/target}/release"
 ros2="$repo/launch_scripts/ros2"
 out="${DEMO_OUT:-$repo/out/demo}"
 rm -rf "$out"; mkdir -p "$out"
@@ -74,7 +74,8 @@ kill -INT "$rec"; wait "$rec" || true
 grep -h RECORDED "$out/record.log" || true
 
 say "plot: $out/demo.png (+ .svg) from the bag, with the discrete-theory overlay"
-"$bin/plot" "$out/bag" -o "$out/demo.png" --svg
+"$bin/plot" "$out/bag" -o "$out/demo.png" --svg \
+  --title "demo bag: ankle 30 Hz, lqr → gains → open_loop, an impulse under each"
 echo
 echo "Bag: $out/bag (rosbag2 MCAP: ros2 bag info / Foxglove / rosbags read it)"
 echo "Plot: $out/demo.png"

@@ -99,9 +99,14 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
     /// Relative height (default 1 when 0).
     pub weight: u32,
+    /// Title over the chart (empty: none). Used by the zoom panels, which have their own x axis.
+    pub title: String,
+    /// Fixed x range of this panel alone (zoom panels); `None` = the figure's shared x range.
+    pub x_range: Option<(f64, f64)>,
 }
 
-/// A figure: panels stacked over a shared x axis, and caption lines.
+/// A figure: panels stacked over a shared x axis, then an optional row of zoom panels side by
+/// side (each with its own x range), and caption lines.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
     /// Title.
@@ -112,6 +117,10 @@ pub struct Figure {
     pub x_range: Option<(f64, f64)>,
     /// Panels, top to bottom.
     pub panels: Vec<Panel>,
+    /// Zoom panels, left to right in one row under the panels (each sets its own `x_range`).
+    pub zooms: Vec<Panel>,
+    /// Relative height of the zoom row against the panels' weights (default 2 when 0).
+    pub zoom_weight: u32,
     /// Caption lines printed under the plot.
     pub caption: Vec<String>,
     /// Size in px.
@@ -126,6 +135,8 @@ impl Figure {
             x_label: x_label.into(),
             x_range: None,
             panels: Vec::new(),
+            zooms: Vec::new(),
+            zoom_weight: 0,
             caption: Vec::new(),
             size: (1200, 800),
         }
@@ -275,142 +286,203 @@ where
     } else {
         pad(x_range)
     };
+    let zoom_w = match (fig.zooms.is_empty(), fig.zoom_weight) {
+        (true, _) => 0,
+        (false, 0) => 2,
+        (false, w) => w,
+    };
     let weights: Vec<u32> = fig.panels.iter().map(|p| p.weight.max(1)).collect();
-    let total: u32 = weights.iter().sum::<u32>().max(1);
+    let total: u32 = (weights.iter().sum::<u32>() + zoom_w).max(1);
     let (_, ph) = plot_area.dim_in_pixel();
-    let mut rest = plot_area;
+    let (main, zoom_row) = if zoom_w == 0 {
+        (plot_area, None)
+    } else {
+        let (a, b) = plot_area.split_vertically(ph * (total - zoom_w) / total);
+        (a, Some(b))
+    };
+    let main_total = weights.iter().sum::<u32>().max(1);
+    let (_, mh) = main.dim_in_pixel();
+    let mut rest = main;
     let n = fig.panels.len();
     for (i, panel) in fig.panels.iter().enumerate() {
         let area = if i + 1 == n {
             rest.clone()
         } else {
-            let hh = ph * weights[i] / total;
+            let hh = mh * weights[i] / main_total;
             let (a, b) = rest.split_vertically(hh);
             rest = b;
             a
         };
         let last = i + 1 == n;
-        let y_range = panel
-            .y_range
-            .or_else(|| {
-                finite_range(
-                    panel
-                        .series
-                        .iter()
-                        .flat_map(|s| s.points.iter().map(|q| q.1))
-                        .chain(panel.hlines.iter().map(|l| l.y)),
-                )
-                .map(pad)
-            })
-            .unwrap_or((-1.0, 1.0));
-        let y_range = if y_range.1 > y_range.0 {
-            y_range
-        } else {
-            pad(y_range)
-        };
-        let mut chart = ChartBuilder::on(&area)
-            .margin(8)
-            .margin_right(24)
-            .x_label_area_size(if last { 45 } else { 25 })
-            .y_label_area_size(85)
-            .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
-            .map_err(perr)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.y_desc(panel.y_label.as_str())
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 17))
-            .light_line_style(WHITE.mix(0.0));
-        if last {
-            mesh.x_desc(fig.x_label.as_str());
-        }
-        mesh.draw().map_err(perr)?;
-        let mut seen: Vec<String> = Vec::new();
-        for b in &panel.bands {
-            let c = b.color;
-            let fill = c.mix(0.35).filled();
-            let r = chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [
-                        (b.from.max(x_range.0), y_range.0),
-                        (b.to.min(x_range.1), y_range.1),
-                    ],
-                    fill,
-                )))
-                .map_err(perr)?;
-            if !b.label.is_empty() && !seen.contains(&b.label) {
-                seen.push(b.label.clone());
-                r.label(b.label.as_str()).legend(move |(x, y)| {
-                    Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.mix(0.5).filled())
-                });
-            }
-        }
-        for l in &panel.hlines {
-            let c = l.color;
-            let r = chart
-                .draw_series(DashedLineSeries::new(
-                    vec![(x_range.0, l.y), (x_range.1, l.y)],
-                    6,
-                    4,
-                    c.stroke_width(1),
-                ))
-                .map_err(perr)?;
-            if !l.label.is_empty() {
-                r.label(l.label.as_str()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(1))
-                });
-            }
-        }
-        for s in &panel.series {
-            let pts = if s.style == Style::Step {
-                steps(&s.points)
+        draw_panel(
+            &area,
+            panel,
+            panel.x_range.unwrap_or(x_range),
+            last.then_some(fig.x_label.as_str()),
+        )?;
+    }
+    if let Some(row) = zoom_row {
+        let (rw, _) = row.dim_in_pixel();
+        let k = fig.zooms.len() as u32;
+        let mut rest = row;
+        for (i, z) in fig.zooms.iter().enumerate() {
+            let area = if i as u32 + 1 == k {
+                rest.clone()
             } else {
-                s.points.clone()
+                let (a, b) = rest.split_horizontally(rw / k);
+                rest = b;
+                a
             };
-            let pieces = clip(&pts, y_range.0, y_range.1);
-            let style = s.color.stroke_width(s.width);
-            let mut labelled = s.label.is_empty();
-            let c = s.color;
-            let w = s.width;
-            let st = s.style;
-            for piece in pieces {
-                let anno = match s.style {
-                    Style::Line | Style::Step => chart
-                        .draw_series(LineSeries::new(piece, style))
-                        .map_err(perr)?,
-                    Style::Dashed => chart
-                        .draw_series(DashedLineSeries::new(piece, 8, 5, style))
-                        .map_err(perr)?,
-                    Style::Points => chart
-                        .draw_series(piece.into_iter().map(|p| Circle::new(p, 3, c.filled())))
-                        .map_err(perr)?,
-                };
-                if !labelled {
-                    labelled = true;
-                    anno.label(s.label.as_str()).legend(move |(x, y)| {
-                        if st == Style::Points {
-                            PathElement::new(vec![(x + 8, y), (x + 12, y)], c.stroke_width(6))
-                        } else {
-                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(w))
-                        }
-                    });
-                }
-            }
-        }
-        let has_legend = panel.series.iter().any(|s| !s.label.is_empty())
-            || panel.bands.iter().any(|b| !b.label.is_empty())
-            || panel.hlines.iter().any(|l| !l.label.is_empty());
-        if has_legend {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.5))
-                .label_font(("sans-serif", 15))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(perr)?;
+            let zr = z.x_range.unwrap_or(x_range);
+            draw_panel(&area, z, zr, Some(fig.x_label.as_str()))?;
         }
     }
     let _ = w;
+    Ok(())
+}
+
+/// One chart on `area` over `x_range`; the x axis is labelled when `x_label` is given.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+    x_range: (f64, f64),
+    x_label: Option<&str>,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let titled;
+    let area = if panel.title.is_empty() {
+        area
+    } else {
+        titled = area
+            .titled(&panel.title, ("sans-serif", 15))
+            .map_err(perr)?;
+        &titled
+    };
+    let y_range = panel
+        .y_range
+        .or_else(|| {
+            finite_range(
+                panel
+                    .series
+                    .iter()
+                    .flat_map(|s| s.points.iter().map(|q| q.1))
+                    .chain(panel.hlines.iter().map(|l| l.y)),
+            )
+            .map(pad)
+        })
+        .unwrap_or((-1.0, 1.0));
+    let y_range = if y_range.1 > y_range.0 {
+        y_range
+    } else {
+        pad(y_range)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .margin(8)
+        .margin_right(24)
+        .x_label_area_size(if x_label.is_some() { 45 } else { 25 })
+        .y_label_area_size(85)
+        .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
+        .map_err(perr)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.y_desc(panel.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .light_line_style(WHITE.mix(0.0));
+    if let Some(x) = x_label {
+        mesh.x_desc(x);
+    }
+    mesh.draw().map_err(perr)?;
+    let mut seen: Vec<String> = Vec::new();
+    for b in panel
+        .bands
+        .iter()
+        .filter(|b| b.to > x_range.0 && b.from < x_range.1)
+    {
+        let c = b.color;
+        let fill = c.mix(0.35).filled();
+        let r = chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [
+                    (b.from.max(x_range.0), y_range.0),
+                    (b.to.min(x_range.1), y_range.1),
+                ],
+                fill,
+            )))
+            .map_err(perr)?;
+        if !b.label.is_empty() && !seen.contains(&b.label) {
+            seen.push(b.label.clone());
+            r.label(b.label.as_str()).legend(move |(x, y)| {
+                Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.mix(0.5).filled())
+            });
+        }
+    }
+    for l in &panel.hlines {
+        let c = l.color;
+        let r = chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x_range.0, l.y), (x_range.1, l.y)],
+                6,
+                4,
+                c.stroke_width(1),
+            ))
+            .map_err(perr)?;
+        if !l.label.is_empty() {
+            r.label(l.label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(1))
+            });
+        }
+    }
+    for s in &panel.series {
+        let pts = if s.style == Style::Step {
+            steps(&s.points)
+        } else {
+            s.points.clone()
+        };
+        let pieces = clip(&pts, y_range.0, y_range.1);
+        let style = s.color.stroke_width(s.width);
+        let mut labelled = s.label.is_empty();
+        let c = s.color;
+        let w = s.width;
+        let st = s.style;
+        for piece in pieces {
+            let anno = match s.style {
+                Style::Line | Style::Step => chart
+                    .draw_series(LineSeries::new(piece, style))
+                    .map_err(perr)?,
+                Style::Dashed => chart
+                    .draw_series(DashedLineSeries::new(piece, 8, 5, style))
+                    .map_err(perr)?,
+                Style::Points => chart
+                    .draw_series(piece.into_iter().map(|p| Circle::new(p, 3, c.filled())))
+                    .map_err(perr)?,
+            };
+            if !labelled {
+                labelled = true;
+                anno.label(s.label.as_str()).legend(move |(x, y)| {
+                    if st == Style::Points {
+                        PathElement::new(vec![(x + 8, y), (x + 12, y)], c.stroke_width(6))
+                    } else {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(w))
+                    }
+                });
+            }
+        }
+    }
+    let has_legend = panel.series.iter().any(|s| !s.label.is_empty())
+        || panel.bands.iter().any(|b| !b.label.is_empty())
+        || panel.hlines.iter().any(|l| !l.label.is_empty());
+    if has_legend {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.5))
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(perr)?;
+    }
     Ok(())
 }
 

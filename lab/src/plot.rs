@@ -30,7 +30,7 @@ impl Default for PlotOptions {
             title: None,
             settle_rad: crate::analysis::SETTLE_RAD,
             theta_range: None,
-            size: (1200, 860),
+            size: (1400, 1200),
         }
     }
 }
@@ -79,12 +79,74 @@ pub fn theta_range(ode: &[(f64, f64)], theory: &[(f64, f64)]) -> (f64, f64) {
     (lo - 0.06 * s, hi + 0.06 * s)
 }
 
+/// Zoom window around an impulse: from just before it to this long after, s.
+pub const ZOOM_BEFORE_S: f64 = 0.2;
+/// See [`ZOOM_BEFORE_S`].
+pub const ZOOM_AFTER_S: f64 = 1.5;
+
+/// A source's name for a title: the last path component of a bag path (a label as it is).
+pub fn display_name(source: &str) -> &str {
+    Path::new(source)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .filter(|n| !n.is_empty())
+        .unwrap_or(source)
+}
+
+/// The points of `p` with `lo ≤ t ≤ hi`.
+fn window(p: &[(f64, f64)], lo: f64, hi: f64) -> Vec<(f64, f64)> {
+    p.iter()
+        .copied()
+        .filter(|q| q.0 >= lo && q.0 <= hi)
+        .collect()
+}
+
+/// The zoom window of an overlay: [`ZOOM_BEFORE_S`] before its impulse to [`ZOOM_AFTER_S`]
+/// after, ending earlier where the window ends (next impulse or switch) or where the linear
+/// theory stops being compared (a fall), so the small response sets the scale.
+pub fn zoom_window(o: &Overlay) -> (f64, f64) {
+    let mut hi = (o.from_s + ZOOM_AFTER_S).min(o.to_s);
+    if o.compared_to_s > o.from_s {
+        hi = hi.min(o.compared_to_s + 0.1);
+    }
+    (o.from_s - ZOOM_BEFORE_S, hi.max(o.from_s + 0.1))
+}
+
+/// A panel with θ ODE and the theory over the [`zoom_window`] of `o`, scaled to them.
+fn zoom_panel(ode: &[(f64, f64)], o: &Overlay, bands: &[Band]) -> Panel {
+    let (lo, hi) = zoom_window(o);
+    let ode_w = window(ode, lo, hi);
+    let th_w = window(&o.points, lo, hi);
+    Panel {
+        title: format!(
+            "{}: {:.2} N·m at {:.2} s, ODE − theory RMS {:.1e} rad",
+            o.name, o.impulse_nm, o.from_s, o.deviation.rms_rad
+        ),
+        y_label: "θ (rad)".into(),
+        y_range: Some(theta_range(&ode_w, &th_w)),
+        x_range: Some((lo, hi)),
+        bands: bands
+            .iter()
+            .filter(|b| b.to > lo && b.from < hi)
+            .map(|b| Band {
+                label: String::new(),
+                ..b.clone()
+            })
+            .collect(),
+        series: vec![
+            Series::new("", ode_w, colors::ODE, Style::Line),
+            Series::new("", th_w, colors::THEORY, Style::Dashed),
+        ],
+        ..Panel::default()
+    }
+}
+
 /// The figure of a trace with its overlays and metrics.
 pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOptions) -> Figure {
     let title = opt.title.clone().unwrap_or_else(|| {
         format!(
             "{} — joint '{}', {:.0} Hz",
-            trace.source,
+            display_name(&trace.source),
             trace.joint,
             1.0 / trace.period_s
         )
@@ -116,10 +178,12 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
     });
     theta
         .series
-        .push(Series::new("θ ODE", ode, colors::ODE, Style::Line));
+        .push(Series::new("θ ODE", ode.clone(), colors::ODE, Style::Line));
+    // One legend entry for all overlays: they mean the same (the law in charge, from each
+    // impulse); which law is where is in the zoom panels' titles.
     for (i, o) in ov.iter().enumerate() {
-        let label = if i == 0 || ov[i - 1].law != o.law {
-            format!("θ theory (ZOH, {} from the impulse)", o.law)
+        let label = if i == 0 {
+            "θ theory (ZOH, law in charge, from each impulse)".to_string()
         } else {
             String::new()
         };
@@ -131,6 +195,7 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
         ));
     }
     fig.panels.push(theta);
+    fig.zooms = ov.iter().map(|o| zoom_panel(&ode, o, &bands)).collect();
 
     let torque: Vec<(f64, f64)> = trace
         .samples
@@ -312,6 +377,61 @@ mod tests {
         assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
         let _ = std::fs::remove_dir_all(&dir);
         let _ = std::fs::remove_file(&png);
+    }
+
+    #[test]
+    fn one_zoom_per_impulse_and_one_theory_legend_entry() {
+        let spec = RunSpec {
+            impulses: vec![
+                crate::run::Impulse {
+                    at_s: 0.5,
+                    torque_nm: 3.0,
+                },
+                crate::run::Impulse {
+                    at_s: 3.0,
+                    torque_nm: 3.0,
+                },
+            ],
+            ..RunSpec::new(
+                ScenarioConfig::Ankle(AnkleConfig::default()),
+                Law::Gains,
+                0.0,
+                6.0,
+            )
+        };
+        let r = run_in_process(&spec).unwrap();
+        let tr = Trace::from_run(&r, "/some/where/run_bag", "ankle");
+        let (ov, _) = overlays(&tr);
+        let m = metrics(&tr, crate::analysis::SETTLE_RAD);
+        let fig = trace_figure(&tr, &ov, &m, &PlotOptions::default());
+        assert!(fig.title.starts_with("run_bag — "), "{}", fig.title);
+        let theory_labels = fig.panels[0]
+            .series
+            .iter()
+            .filter(|s| s.label.contains("theory"))
+            .count();
+        assert_eq!(theory_labels, 1, "one legend entry for all overlays");
+        assert_eq!(fig.zooms.len(), ov.len());
+        assert!(ov.len() >= 2, "{}", ov.len());
+        for (z, o) in fig.zooms.iter().zip(&ov) {
+            let (lo, hi) = z.x_range.unwrap();
+            assert!(
+                lo < o.from_s && o.from_s < hi && hi - lo <= 1.8,
+                "{lo}..{hi}"
+            );
+            // Scaled to the response, not to the whole run: the span is a few times the peak.
+            let (ylo, yhi) = z.y_range.unwrap();
+            let peak = z.series[0]
+                .points
+                .iter()
+                .map(|p| p.1.abs())
+                .fold(0.0, f64::max);
+            assert!(
+                peak > 0.0 && yhi - ylo < 5.0 * peak,
+                "{ylo}..{yhi} vs {peak}"
+            );
+            assert!(z.series[0].points.iter().all(|p| p.0 >= lo && p.0 <= hi));
+        }
     }
 
     #[test]
