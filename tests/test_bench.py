@@ -70,6 +70,9 @@ def test_quick_run_writes_valid_json(require_bins, stack, tmp_path):
     assert all(v["mean_us"] > 0 for v in r["ode_us_per_tick"].values())
     assert {"30hz", "1khz"} <= set(r["resources"])
     assert r["max_sustained_rate_hz"]["probes"], "the rate search ran"
+    viz = {e["scenario"]: e for e in r["viz"]}
+    assert {"30hz", "1khz"} <= viz.keys() and all(e["samples"] > 0 for e in viz.values()), r["viz"]
+    assert all(0 < e["latency_us"]["p50"] <= e["latency_us"]["p99"] <= e["latency_us"]["max"] for e in viz.values())
     assert "| rate | controller |" in p.stdout, "the table is printed"
     assert not _children_with(str(logs)), "children left running"
 

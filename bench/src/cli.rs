@@ -42,7 +42,7 @@ pub struct Cli {
     /// The sim's tick-thread timer slack, ns (sim_node's --timer-slack-ns; its default is 1).
     #[arg(long)]
     pub timer_slack_ns: Option<u64>,
-    /// Run only these sections (comma list of: ode, inproc, 30, 1k, search, max, lockstep).
+    /// Run only these sections (comma list of: ode, inproc, 30, 1k, search, max, lockstep, viz).
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Override the measured length of every real-time segment, s.
@@ -78,6 +78,8 @@ pub struct Durations {
     pub rounds_max: u32,
     /// Lockstep run (wall time after matching), s.
     pub lockstep_s: f64,
+    /// Measured window of each live-view (`viz`) segment, s.
+    pub viz_s: f64,
 }
 
 impl Durations {
@@ -94,6 +96,7 @@ impl Durations {
         seg_max_s: 2.0,
         rounds_max: 1,
         lockstep_s: 2.0,
+        viz_s: 3.0,
     };
     /// Full: 60 s per controller at 30 Hz, 1 kHz and the max rate (in 2 or 4 alternating
     /// segments).
@@ -109,6 +112,7 @@ impl Durations {
         seg_max_s: 15.0,
         rounds_max: 4,
         lockstep_s: 10.0,
+        viz_s: 20.0,
     };
 }
 

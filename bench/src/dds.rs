@@ -84,7 +84,7 @@ impl Env {
 
     /// A fresh domain id in 1..=101 (as the Python harness: above ~101 the RTPS ports reach the
     /// Linux ephemeral range) and a fresh log directory for run `label`.
-    fn next(&mut self, label: &str) -> (u16, PathBuf) {
+    pub(crate) fn next(&mut self, label: &str) -> (u16, PathBuf) {
         let i = self.seq;
         self.seq += 1;
         let domain = 1 + ((self.pid.wrapping_mul(13).wrapping_add(i.wrapping_mul(7))) % 101) as u16;
@@ -92,7 +92,7 @@ impl Env {
         (domain, dir)
     }
 
-    fn child_env(&self, domain: u16) -> Vec<(String, String)> {
+    pub(crate) fn child_env(&self, domain: u16) -> Vec<(String, String)> {
         vec![
             // Marks every child of this run (tests look for survivors by it).
             ("STACK_BENCH_RUN".into(), self.log_dir.display().to_string()),
@@ -106,7 +106,7 @@ impl Env {
         ]
     }
 
-    fn start_controller(
+    pub(crate) fn start_controller(
         &self,
         ctrl: Ctrl,
         domain: u16,

@@ -11,13 +11,14 @@
 //! 3. the maximum sustained real-time rate (0 overruns, 0 stale ticks);
 //! 4. lockstep ticks/s across processes and in-process (no DDS, [`inproc`]);
 //! 5. ODE cost per control tick at 1/10/33 substeps ([`inproc`]);
-//! 6. RSS and CPU% of `sim_node` and the controller (from `/proc`).
+//! 6. RSS and CPU% of `sim_node` and the controller (from `/proc`);
+//! 7. the live view's delay, a state on DDS → its `viz` WebSocket frame ([`viz`]).
 //!
 //! Module map: [`cli`] (flags, durations), [`procs`] (child processes: own process group, killed
 //! on drop / SIGINT / parent death), [`diag`] (a `/diagnostics` listener, for overrun counts
 //! after warm-up), [`logs`] (parsing the latency CSV and log lines), [`stats`] (percentiles),
 //! [`dds`] (one segment / one lockstep run), [`plan`] (the whole run, alternation, rate search),
-//! [`report`] (JSON, table, README section).
+//! [`report`] (JSON, table, README section), [`viz`] (the live view's segment).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -30,3 +31,4 @@ pub mod plan;
 pub mod procs;
 pub mod report;
 pub mod stats;
+pub mod viz;

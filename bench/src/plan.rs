@@ -3,24 +3,51 @@
 //! Rust max, DDS lockstep; then the JSON, the README section and the printed table.
 //!
 //! A part that fails is recorded in `errors` and the run goes on (the JSON is still written,
-//! the exit status is then 1); SIGINT stops everything at once.
+//! the exit status is then 1); SIGINT stops everything at once. A spinner on stderr shows the
+//! part running and the time so far (hidden when stderr is not a terminal).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::{self, Cli};
 use crate::dds::{self, Ctrl, Env, Segment};
 use crate::inproc;
 use crate::procs::{self, Sched};
 use crate::report::{self, LockstepSummary, Machine, MaxRate, Probe, Results};
+use crate::viz;
 
 /// Rates tried above 1 kHz when the loop sustains 1 kHz, in order.
 pub const UP: [f64; 4] = [2000.0, 5000.0, 10_000.0, 20_000.0];
 /// Rates tried below 1 kHz when it does not.
 pub const DOWN: [f64; 4] = [500.0, 200.0, 100.0, 30.0];
+/// Rates of the live-view (`viz`) segments.
+pub const VIZ_HZ: [f64; 2] = [30.0, 1000.0];
+
+/// The run's spinner (on stderr; `ProgressBar::new_spinner` hides itself when stderr is not a
+/// terminal, so logs and pipes get the plain lines only).
+static BAR: OnceLock<ProgressBar> = OnceLock::new();
+
+fn bar() -> &'static ProgressBar {
+    BAR.get_or_init(|| {
+        let b = ProgressBar::new_spinner();
+        b.set_style(
+            ProgressStyle::with_template("{spinner} bench [{elapsed_precise}] {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        b.enable_steady_tick(Duration::from_millis(200));
+        b
+    })
+}
+
+/// Show what runs now.
+fn step(what: &str) {
+    bar().set_message(what.to_owned());
+}
 
 fn probe_of(s: &Segment) -> Probe {
     let mut lat = s.latencies.clone();
@@ -36,7 +63,8 @@ fn probe_of(s: &Segment) -> Probe {
 }
 
 fn say(line: &str) {
-    eprintln!("bench: {line}");
+    // Printed with the spinner out of the way (suspend also prints when the spinner is hidden).
+    bar().suspend(|| eprintln!("bench: {line}"));
 }
 
 fn seg_line(s: &Segment) -> String {
@@ -121,6 +149,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut ode = BTreeMap::new();
     if cli.wants("ode") {
         for n in [1u32, 10, 33] {
+            step(&format!("ODE cost, {n} substeps"));
             match inproc::ode_cost(n, d.ode_s) {
                 Ok(c) => {
                     say(&format!(
@@ -135,6 +164,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     let mut lockstep = LockstepSummary::default();
     if cli.wants("inproc") {
+        step("in-process lockstep");
         match inproc::lockstep_in_process(1000.0, d.inproc_s) {
             Ok(v) => {
                 say(&format!("in-process lockstep: {v:.0} ticks/s"));
@@ -161,6 +191,11 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
                 order.reverse();
             }
             for c in order {
+                step(&format!(
+                    "{label} {} segment, round {}/{rounds}",
+                    c.name(),
+                    round + 1
+                ));
                 match dds::run_segment(env, c, rate, d.warmup_s, seg_s) {
                     Ok(s) => {
                         say(&format!("{label:>5} {}", seg_line(&s)));
@@ -223,6 +258,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
             let mut best = ok_1k.then_some(1000.0);
             let ladder: &[f64] = if ok_1k { &UP } else { &DOWN };
             for &rate in ladder {
+                step(&format!("max-rate search: {} at {rate} Hz", c.name()));
                 let pass = match dds::run_segment(&mut env, c, rate, d.warmup_s, d.probe_s) {
                     Ok(s) => {
                         say(&format!("probe {}", seg_line(&s)));
@@ -280,6 +316,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     if cli.wants("lockstep") {
         for &c in &ctrls {
+            step(&format!("lockstep {}", c.name()));
             match dds::run_lockstep(&mut env, c, 1000.0, d.lockstep_s) {
                 Ok(l) => {
                     say(&format!(
@@ -296,6 +333,23 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
             }
         }
     }
+    let mut viz_results = Vec::new();
+    if cli.wants("viz") {
+        for rate in VIZ_HZ {
+            step(&format!("live view (viz) at {rate} Hz"));
+            match viz::run_viz(&mut env, rate, d.warmup_s, d.viz_s) {
+                Ok(v) => {
+                    say(&format!(
+                        "  viz {:>7} Hz: state → WebSocket frame p50 {:>5.0} p99 {:>6.0} max {:>6.0} µs, {} frames",
+                        v.rate_hz, v.latency_us.p50, v.latency_us.p99, v.latency_us.max, v.samples
+                    ));
+                    viz_results.push(v);
+                }
+                Err(e) => soft(&format!("viz {rate} Hz"), e)?,
+            }
+        }
+    }
+    bar().finish_and_clear();
 
     let mut machine = machine;
     machine.loadavg_end = report::loadavg();
@@ -337,6 +391,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         lockstep_ticks_per_s: lockstep,
         ode_us_per_tick: ode,
         resources: BTreeMap::new(),
+        viz: viz_results,
         targets: Vec::new(),
         errors,
     };

@@ -269,6 +269,8 @@ pub struct Results {
     pub ode_us_per_tick: BTreeMap<String, OdeCost>,
     /// RSS / CPU% per scenario ("30hz", "1khz") and controller.
     pub resources: BTreeMap<String, BTreeMap<String, serde_json::Value>>,
+    /// The live view's delay (state on DDS → `viz` WebSocket frame), one entry per rate.
+    pub viz: Vec<crate::viz::VizResult>,
     /// The performance targets and where this run stands.
     pub targets: Vec<Target>,
     /// Parts that failed (the rest still ran).
@@ -534,6 +536,7 @@ pub fn markdown(r: &Results) -> String {
         }
         let _ = writeln!(s);
     }
+    crate::viz::markdown(&r.viz, &mut s);
     if !r.targets.is_empty() {
         let _ = writeln!(s, "| target | value | met | note |\n|---|---:|---|---|");
         for t in &r.targets {
