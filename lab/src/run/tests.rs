@@ -1,0 +1,147 @@
+//! Unit tests of `run`, beside it (`run.rs` declares `mod tests;`).
+
+use super::*;
+use sim_core::{AnkleConfig, FallingBodyConfig};
+
+fn ankle(substeps: u32, ground: bool) -> ScenarioConfig {
+    let mut a = AnkleConfig {
+        ground,
+        ..AnkleConfig::default()
+    };
+    a.common.substeps = substeps;
+    ScenarioConfig::Ankle(a)
+}
+
+#[test]
+fn sample_layout_and_impulse_tick() {
+    let spec = RunSpec {
+        impulses: vec![Impulse {
+            at_s: 0.1,
+            torque_nm: 2.0,
+        }],
+        ..RunSpec::new(ankle(1, false), Law::OpenLoop, 0.0, 0.5)
+    };
+    let r = run_in_process(&spec).unwrap();
+    assert_eq!(r.samples.len(), 16);
+    assert_eq!(r.impulses, vec![(3, 2.0)]);
+    assert_eq!(r.samples[3].impulse_nm, 2.0);
+    assert_eq!(r.samples[2].theta_rad, 0.0);
+    assert_eq!(r.samples[3].theta_rad, 0.0);
+    assert!(r.samples[4].theta_rad > 0.0);
+    assert!((r.samples[15].t_s - 0.5).abs() < 1e-12);
+    assert!(r.diverged.is_none());
+}
+
+#[test]
+fn gains_law_torque_is_minus_k_x() {
+    let spec = RunSpec::new(ankle(10, false), Law::Gains, 1.0, 1.0).with_gains([320.0, 25.0]);
+    let r = run_in_process(&spec).unwrap();
+    for s in &r.samples[1..] {
+        let want = -(320.0 * s.theta_rad + 25.0 * s.omega_rad_s);
+        assert!((s.torque_nm - want).abs() < 1e-9, "{s:?}");
+    }
+}
+
+#[test]
+fn switches_take_effect_at_their_tick() {
+    let base = LawParams::default();
+    let spec = RunSpec {
+        switches: parse_switches("0.5:gains", &base).unwrap(),
+        ..RunSpec::new(ankle(1, true), Law::OpenLoop, 0.5, 1.0)
+    };
+    let r = run_in_process(&spec).unwrap();
+    assert_eq!(r.controllers.len(), 2);
+    assert_eq!(r.controllers[1].from_tick, 15);
+    assert_eq!(r.samples[14].controller, 0);
+    assert_eq!(r.samples[14].torque_nm, 0.0);
+    assert_eq!(r.samples[15].controller, 1);
+    assert!(r.samples[15].torque_nm != 0.0);
+}
+
+#[test]
+fn unstable_run_is_flagged_not_an_error() {
+    let spec = RunSpec {
+        divergence_rad: 10.0,
+        ..RunSpec::new(ankle(1, false), Law::Gains, 1.0, 5.0).with_gains([-500.0, 0.0])
+    };
+    let r = run_in_process(&spec).unwrap();
+    assert!(r.diverged.is_some(), "{:?}", r.samples.last());
+}
+
+#[test]
+fn run_many_keeps_order_and_matches_serial() {
+    let specs: Vec<RunSpec> = (0..6)
+        .map(|i| {
+            RunSpec::new(
+                ScenarioConfig::FallingBody(FallingBodyConfig::default()),
+                Law::Gains,
+                1.0,
+                1.0,
+            )
+            .with_gains([10.0 + i as f64, 5.0])
+        })
+        .collect();
+    let par = run_many(&specs, 3, |_| {});
+    for (s, p) in specs.iter().zip(par) {
+        let serial = run_in_process(s).unwrap();
+        assert_eq!(serial.samples, p.unwrap().samples);
+    }
+}
+
+#[test]
+fn many_substeps_reproduce_the_zoh_theory() {
+    use crate::analysis::{overlays, total_deviation, Trace};
+    let spec = RunSpec::new(ankle(100, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]);
+    let r = run_in_process(&spec).unwrap();
+    let tr = Trace::from_run(&r, "t", "ankle");
+    let (ov, notes) = overlays(&tr);
+    assert!(notes.is_empty(), "{notes:?}");
+    let d = total_deviation(&ov);
+    let peak = ov[0].points.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    assert_eq!(d.ticks, 61);
+    // Within 0.2 % RMS / 0.6 % peak of the theory's peak (30 Hz single step: ~12 % / 50 %).
+    assert!(d.rms_rad < 2e-3 * peak, "{d:?} peak {peak}");
+    assert!(d.peak_rad < 6e-3 * peak, "{d:?} peak {peak}");
+    let one = run_in_process(
+        &RunSpec::new(ankle(1, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]),
+    )
+    .unwrap();
+    let d1 = total_deviation(&overlays(&Trace::from_run(&one, "t", "ankle")).0);
+    assert!(d1.rms_rad > 20.0 * d.rms_rad, "{d1:?} vs {d:?}");
+}
+
+#[test]
+fn falling_body_impulse_gain_matches_the_ode() {
+    let sc = ScenarioConfig::FallingBody(FallingBodyConfig::default());
+    let g = impulse_gain(&sc).unwrap();
+    assert!((g - 0.3305).abs() < 5e-4, "{g}");
+    let mut f = FallingBodyConfig::default();
+    f.common.substeps = 50;
+    let r = run_in_process(&RunSpec::new(
+        ScenarioConfig::FallingBody(f),
+        Law::OpenLoop,
+        1.0,
+        1.0,
+    ))
+    .unwrap();
+    let b = match r.plant {
+        Plant::FallingBody { b } => b,
+        Plant::Ankle { .. } => unreachable!(),
+    };
+    // θ̇ after the one-tick impulse = (1/J₂)·τ·h.
+    let want = g * b * 1.0 * spec_h();
+    let got = r.samples.last().unwrap().omega_rad_s;
+    assert!((got - want).abs() < 1e-3 * want, "{got} vs {want}");
+}
+
+fn spec_h() -> f64 {
+    1.0 / 30.0
+}
+
+#[test]
+fn switch_parser_names_the_bad_item() {
+    let e = parse_switches("1:pid", &LawParams::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("pid"), "{e}");
+}
