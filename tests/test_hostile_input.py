@@ -20,7 +20,7 @@ import pytest
 
 from harness import Stack, diag_status, diag_values, level, stamp_s, wait_until
 from harness import fuzzwire as fw
-from harness.netns import free_domain, release_domain
+from harness.domains import free_domain, release_domain
 
 
 @pytest.fixture
