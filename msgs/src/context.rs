@@ -5,8 +5,13 @@
 //! like rcl does (unset or empty → 0) and validate it (0..=232, the range for which the RTPS
 //! port formula stays below 65535 on Linux). Use one context per node (or per process): two
 //! nodes in one context occasionally failed to match in our measurements.
+//!
+//! The participant receives user data by unicast only (as Fast DDS does by default): it does
+//! not join or advertise the user-data multicast group, so traffic that a remote writer sends
+//! for one node's readers is not delivered to every participant on the host. Discovery (SPDP)
+//! still uses multicast.
 
-use ros2_client::{Context, ContextOptions, Node};
+use ros2_client::{Context, Node};
 
 /// The largest domain id ROS 2 accepts on Linux.
 pub const MAX_DOMAIN_ID: u16 = 232;
@@ -63,7 +68,11 @@ pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
     if domain > MAX_DOMAIN_ID {
         return Err(ContextError::OutOfRange(i64::from(domain)));
     }
-    Context::with_options(ContextOptions::new().domain_id(domain))
+    rustdds::DomainParticipantBuilder::new(domain)
+        .user_traffic_multicast(false)
+        .build()
+        .map_err(ros2_client::CreateError::from)
+        .and_then(Context::from_domain_participant)
         .map_err(|source| ContextError::Dds { domain, source })
 }
 
