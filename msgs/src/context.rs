@@ -25,6 +25,9 @@ pub enum ContextError {
     /// `ROS_DOMAIN_ID` (or the requested id) is out of range.
     #[error("ROS domain id {0} is out of range (expected 0..=232)")]
     OutOfRange(i64),
+    /// `STACK_DDS_LEASE_S` is not a number of seconds in range.
+    #[error("STACK_DDS_LEASE_S={0:?} is not a lease in seconds (expected 1..=86400)")]
+    BadLease(String),
     /// RustDDS could not create the participant.
     #[error("could not create the DDS participant for domain {domain}: {source}")]
     Dds {
@@ -63,13 +66,43 @@ pub fn domain_id_from_env() -> Result<u16, ContextError> {
     }
 }
 
+/// Environment variable: the DDS participant lease our nodes announce, in seconds (unset or
+/// empty: RustDDS's 50 s). The SPDP announcement period is a quarter of it, so a peer notices a
+/// dead node within about the lease (plus its own 2 s check) while one or two lost announcements
+/// do not end the lease.
+pub const LEASE_ENV: &str = "STACK_DDS_LEASE_S";
+
+/// The shortest lease accepted (four announcements of 0.25 s).
+pub const MIN_LEASE_S: f64 = 1.0;
+/// The longest lease accepted (one day; DDS allows longer, nothing here needs it).
+pub const MAX_LEASE_S: f64 = 86_400.0;
+
+/// Parse a `STACK_DDS_LEASE_S` value (`None` or empty → RustDDS's default).
+pub fn parse_lease(value: Option<&str>) -> Result<Option<std::time::Duration>, ContextError> {
+    let Some(raw) = value else { return Ok(None) };
+    let trimmed = raw.trim();
+    if trimmed.is_empty() {
+        return Ok(None);
+    }
+    match trimmed.parse::<f64>() {
+        Ok(s) if (MIN_LEASE_S..=MAX_LEASE_S).contains(&s) => {
+            Ok(Some(std::time::Duration::from_secs_f64(s)))
+        }
+        _ => Err(ContextError::BadLease(raw.to_string())),
+    }
+}
+
 /// A context on the given domain.
 pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
     if domain > MAX_DOMAIN_ID {
         return Err(ContextError::OutOfRange(i64::from(domain)));
     }
-    rustdds::DomainParticipantBuilder::new(domain)
-        .user_traffic_multicast(false)
+    let lease = parse_lease(std::env::var(LEASE_ENV).ok().as_deref())?;
+    let mut builder = rustdds::DomainParticipantBuilder::new(domain).user_traffic_multicast(false);
+    if let Some(lease) = lease {
+        builder = builder.participant_lease(lease, lease / 4);
+    }
+    builder
         .build()
         .map_err(ros2_client::CreateError::from)
         .and_then(Context::from_domain_participant)
@@ -133,5 +166,25 @@ mod tests {
             Err(ContextError::NotANumber(_))
         ));
         assert!(ros_context_for_domain(233).is_err());
+    }
+
+    #[test]
+    fn parses_leases() {
+        assert_eq!(parse_lease(None).unwrap(), None);
+        assert_eq!(parse_lease(Some(" ")).unwrap(), None);
+        assert_eq!(
+            parse_lease(Some("3")).unwrap(),
+            Some(std::time::Duration::from_secs(3))
+        );
+        assert_eq!(
+            parse_lease(Some("2.5")).unwrap(),
+            Some(std::time::Duration::from_millis(2500))
+        );
+        for bad in ["0.5", "0", "-3", "NaN", "inf", "1e9", "abc"] {
+            assert!(
+                matches!(parse_lease(Some(bad)), Err(ContextError::BadLease(_))),
+                "{bad}"
+            );
+        }
     }
 }
