@@ -12,14 +12,9 @@ import time
 
 import pytest
 
-from harness import diag_status, diag_values, level, wait_until
+from harness import controller_of, diag_status, diag_values, level, wait_until
 
 PERIOD = 1.0 / 30.0
-
-
-def controller_of(cmd) -> str:
-    """The sending controller of a command (frame_id `<name>` or `<name>@<sim instance>`)."""
-    return cmd.header.frame_id.split("@")[0]
 
 
 def wait_commands_from(ros, names, timeout=15.0):

@@ -28,7 +28,7 @@ import time
 
 import pytest
 
-from harness import binary, diag_status, diag_values, level, wait_until
+from harness import binary, controller_of, diag_status, diag_values, level, wait_until
 
 TIMEOUT_TICKS = 3
 
@@ -207,7 +207,7 @@ def test_frozen_controller_is_lost_on_the_third_stale_tick_and_failover_takes_th
     active = ros.record("/active_controller")
     diags = wait_in_charge(ros, "lqr")
     cmds = ros.record("/joint_command")
-    assert wait_until(lambda: {m.header.frame_id for m in cmds.msgs()} >= {"lqr", "gains"}, 10.0), "gains not heard"
+    assert wait_until(lambda: {controller_of(m) for m in cmds.msgs()} >= {"lqr", "gains"}, 10.0), "gains not heard"
     time.sleep(1.0)
     lqr.signal(signal.SIGSTOP)
     try:

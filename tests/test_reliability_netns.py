@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from harness import Stack, wait_until
+from harness import Stack, controller_of, wait_until
 from harness.netns import Lab, finite, unavailable_reason
 
 # pytest-timeout (tests/pytest.ini: 180 s default) and our own SIGALRM deadline.
@@ -60,7 +60,7 @@ class Run:
         self.cmd_list = obs.samples("/joint_command")
         for c in self.cmd_list:
             if c[6]:
-                self.cmds[(c[2], c[1])] = float(c[6][0])
+                self.cmds[(controller_of(c[2]), c[1])] = float(c[6][0])
         self.active = obs.samples("/active_controller")
 
     def sources(self, names=("lqr", "gains")) -> list[tuple[float, int, str]]:

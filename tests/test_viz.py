@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from harness import bin_dir, diag_values, wait_until
+from harness import bin_dir, controller_of, diag_values, wait_until
 
 websockets = pytest.importorskip("websockets", reason="tests/requirements.txt: websockets")
 from websockets.sync.client import connect  # noqa: E402
@@ -89,7 +89,7 @@ def start_loop(stack, ros, controllers=("lqr",), active="lqr"):
         stack.controller(c)
     stack.sim("--active", active)
     cmds = ros.record("/joint_command")
-    assert wait_until(lambda: set(controllers) <= {m.header.frame_id for m in cmds.msgs()}, 20.0)
+    assert wait_until(lambda: set(controllers) <= {controller_of(m) for m in cmds.msgs()}, 20.0)
     diags = ros.record("/diagnostics")
     assert wait_until(
         lambda: any(diag_values(d, "watchdog").get("state") == "ok" for d in diags.msgs()), 15.0
@@ -202,7 +202,7 @@ def test_channels_schemas_and_rate(stack, ros):
     # The sphere sits length_m (the sim's parameter: 1 m) from the anchor.
     p = ent["spheres"][0]["pose"]["position"]
     assert abs(((p["x"]) ** 2 + (p["z"] - 0.1) ** 2) ** 0.5 - 1.0) < 1e-9
-    assert {m["header"]["frame_id"] for m in got["/joint_command"]} == {"lqr"}
+    assert {controller_of(m["header"]["frame_id"]) for m in got["/joint_command"]} == {"lqr"}
     assert got["/active_controller"] and got["/active_controller"][-1]["data"] == "lqr"
 
 

@@ -27,13 +27,14 @@
 from __future__ import annotations
 
 from .domains import dds_ports, domain_id, free_domain, release_domain
-from .messages import diag_status, diag_values, level, stamp_s
+from .messages import controller_of, diag_status, diag_values, level, stamp_s
 from .procs import REPO, Proc, bin_dir, binary, log_dir, missing_binary
 from .ros import TOPIC_TYPES, Recorder, Ros, Sample, msg_type
 from .stack import Stack
 from .waits import wait_until
 
 __all__ = [
+    "controller_of",
     "REPO",
     "TOPIC_TYPES",
     "Proc",

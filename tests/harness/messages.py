@@ -28,3 +28,10 @@ def level(status) -> int:
     """DiagnosticStatus.level as an int (rclpy maps the ROS `byte` to bytes)."""
     lv = status.level
     return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
+
+
+def controller_of(frame_id_or_cmd) -> str:
+    """The sending controller of a `/joint_command` (its frame_id is `<name>`
+    or `<name>@<sim instance>`); takes the message or its frame_id."""
+    f = frame_id_or_cmd if isinstance(frame_id_or_cmd, str) else frame_id_or_cmd.header.frame_id
+    return f.split("@")[0]
