@@ -23,8 +23,8 @@
 //!   (the fallback is applied; with `failover` set, the standby takes over at
 //!   the next tick boundary). When its commands return it resumes at once.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use sim_core::Actuation;
 
