@@ -4,7 +4,7 @@
 //! the parameters with their descriptors and checks every run-time set by
 //! the same rule before the law itself validates the result.
 
-use msgs::param_table::{Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
 use msgs::scenario::ScenarioKind;
 
 /// How the node applies a value.
@@ -20,34 +20,7 @@ pub enum Apply {
 /// The names of the laws, in the order of `control::law::Law::ALL`.
 pub const LAW_NAMES: &[&str] = &["lqr", "gains", "servo", "open_loop"];
 
-/// The largest control rate, Hz (the sim's limit too).
-pub const MAX_RATE_HZ: f64 = 100_000.0;
-
-// One argument per column of the table, in the column order of `ParamSpec`.
-#[allow(clippy::too_many_arguments)]
-const fn spec(
-    name: &'static str,
-    kind: ParamKind,
-    default: Default,
-    unit: &'static str,
-    description: &'static str,
-    rule: Rule,
-    access: Access,
-    declared: bool,
-    apply: Apply,
-) -> ParamSpec<Apply> {
-    ParamSpec {
-        name,
-        kind,
-        default,
-        unit,
-        description,
-        rule,
-        access,
-        declared,
-        apply,
-    }
-}
+pub use msgs::param_table::MAX_RATE_HZ;
 
 const ANY: Rule = Rule::Any;
 const POSITIVE: Rule = Rule::FloatRange {

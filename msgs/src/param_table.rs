@@ -181,6 +181,37 @@ pub struct ParamSpec<A: 'static> {
     pub apply: A,
 }
 
+/// A table row, one argument per column in the column order of
+/// [`ParamSpec`] (so each table reads as a table).
+#[allow(clippy::too_many_arguments)]
+pub const fn spec<A>(
+    name: &'static str,
+    kind: ParamKind,
+    default: Default,
+    unit: &'static str,
+    description: &'static str,
+    rule: Rule,
+    access: Access,
+    declared: bool,
+    apply: A,
+) -> ParamSpec<A> {
+    ParamSpec {
+        name,
+        kind,
+        default,
+        unit,
+        description,
+        rule,
+        access,
+        declared,
+        apply,
+    }
+}
+
+/// The largest control rate a node accepts, Hz (the sim's `rate_hz` and a
+/// controller's design rate share the limit).
+pub const MAX_RATE_HZ: f64 = 100_000.0;
+
 fn is_name(s: &str) -> bool {
     s.len() <= MAX_NAME_LEN
         && s.starts_with(|c: char| c.is_ascii_alphabetic())

@@ -4,7 +4,7 @@
 //! through it, and the node declares, validates and applies run-time sets
 //! through it (`node/params.rs`).
 
-use msgs::param_table::{Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
 
 /// How the node applies a value of a parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,34 +98,7 @@ impl Choice for JointKind {
 /// "No upper limit" of a floating-point range.
 const NO_MAX: f64 = f64::MAX;
 
-/// The largest control rate, Hz.
-pub const MAX_RATE_HZ: f64 = 100_000.0;
-
-// One argument per column of the table, in the column order of `ParamSpec`.
-#[allow(clippy::too_many_arguments)]
-const fn spec(
-    name: &'static str,
-    kind: ParamKind,
-    default: Default,
-    unit: &'static str,
-    description: &'static str,
-    rule: Rule,
-    access: Access,
-    declared: bool,
-    apply: Apply,
-) -> ParamSpec<Apply> {
-    ParamSpec {
-        name,
-        kind,
-        default,
-        unit,
-        description,
-        rule,
-        access,
-        declared,
-        apply,
-    }
-}
+pub use msgs::param_table::MAX_RATE_HZ;
 
 const fn positive(max: f64) -> Rule {
     Rule::FloatRange {

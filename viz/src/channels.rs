@@ -27,7 +27,7 @@ pub const JOINT_STATES: ChannelSpec = ChannelSpec {
     topic: msgs::topics::JOINT_STATES,
     schema_name: "sensor_msgs/msg/JointState",
 };
-/// Every controller's command (`header.frame_id` names it); effort = τ N·m.
+/// Every controller's command (`header.frame_id` names it, `<controller>[@<sim instance>]`); effort = τ N·m.
 pub const JOINT_COMMAND: ChannelSpec = ChannelSpec {
     topic: msgs::topics::JOINT_COMMAND,
     schema_name: "sensor_msgs/msg/JointState",

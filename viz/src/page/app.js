@@ -82,7 +82,8 @@ function onState(msg) {
 }
 
 function onCommand(msg) {
-  const name = msg.header.frame_id;
+  // frame_id is `<controller>` or `<controller>@<sim instance>`.
+  const name = msg.header.frame_id.split("@")[0];
   if (name && !state.controllers.has(name) && state.controllers.size < 16) {
     state.controllers.add(name);
     renderControllers();
