@@ -10,7 +10,9 @@ use msgs::{qos, topics, Clock, Header, JointState, RosMessage, StringMsg, Wrench
 use ros2_client::{Name, Node, Publisher, Subscription};
 use tracing::warn;
 
-use super::{stamp_of, Sim};
+use sim_core::TickOutput;
+
+use super::{stamp_of, Shared};
 use crate::stats::Stats;
 
 /// Endpoints owned by the tick loop.
@@ -81,28 +83,27 @@ fn publish_failed(stats: &Stats, topic: &str, e: impl std::fmt::Debug) {
     }
 }
 
-impl Sim {
-    pub(super) fn publish_active(&self) {
-        if let Err(e) = self.ep.active.publish(StringMsg::new(self.sup.active())) {
-            warn!("publishing /active_controller failed: {e:?}");
-        }
+/// Announce `name` on `/active_controller` (latched).
+pub(super) fn publish_active(ep: &Endpoints, name: &str) {
+    if let Err(e) = ep.active.publish(StringMsg::new(name)) {
+        warn!("publishing /active_controller failed: {e:?}");
     }
+}
 
-    pub(super) fn publish_state(&self) {
-        let st = &self.last_state;
-        let stamp = stamp_of(st.sim_time_s);
-        let msg = JointState::single(
-            Header::new(stamp, self.shared.other_sims.instance()),
-            self.joint,
-            st.theta_rad,
-            st.omega_rad_s,
-            st.applied_torque_nm,
-        );
-        if let Err(e) = self.ep.states.publish(msg) {
-            publish_failed(&self.shared.stats, topics::JOINT_STATES, e);
-        }
-        if let Err(e) = self.ep.clock.publish(Clock { clock: stamp }) {
-            publish_failed(&self.shared.stats, topics::CLOCK, e);
-        }
+/// Publish `st` on `/joint_states` and its time on `/clock`.
+pub(super) fn publish_state(ep: &Endpoints, shared: &Shared, joint: &str, st: &TickOutput) {
+    let stamp = stamp_of(st.sim_time_s);
+    let msg = JointState::single(
+        Header::new(stamp, shared.other_sims.instance()),
+        joint,
+        st.theta_rad,
+        st.omega_rad_s,
+        st.applied_torque_nm,
+    );
+    if let Err(e) = ep.states.publish(msg) {
+        publish_failed(&shared.stats, topics::JOINT_STATES, e);
+    }
+    if let Err(e) = ep.clock.publish(Clock { clock: stamp }) {
+        publish_failed(&shared.stats, topics::CLOCK, e);
     }
 }

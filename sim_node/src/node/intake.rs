@@ -1,5 +1,5 @@
 //! The receive path: waiting for the active command, draining what is
-//! queued on `/joint_command`, and collecting impulses for a tick.
+//! queued on `/joint_command`, and taking the `/impulse` messages of a tick.
 //!
 //! Samples are decoded on the tick thread, so they are decoded with the
 //! bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`] costs a
@@ -14,10 +14,15 @@ use msgs::{topics, JointState};
 use ros2_client::Subscription;
 use tracing::{error, info};
 
+use sim_core::TickOutput;
+use sim_loop::Waited;
+
+use super::endpoints::publish_state;
+use super::io::NodeIo;
 use super::sources::Episode;
-use super::{stamp_of, wall_now_ns, Sim};
-use crate::schedule;
+use super::{wall_now_ns, Sim};
 use crate::stats::{inc, Reject};
+use crate::supervisor::{Offer, Supervisor};
 use crate::wire::{self, JointStateSeed, OverflowCell, WrenchStampedSeed};
 
 /// The async stream of `/joint_command` samples.
@@ -63,16 +68,9 @@ pub(super) fn command_stream<'a>(
     Box::pin(commands.async_stream_seed(seeds.command()))
 }
 
-/// Outcome of waiting for the active command.
-pub(super) enum Waited {
-    Got,
-    Timeout,
-    Shutdown,
-}
-
-impl Sim {
+impl<S: CommandStream> NodeIo<'_, S> {
     /// Validate one decoded command and hand it to the supervisor.
-    fn handle_command(&mut self, msg: &JointState) {
+    fn handle_command(&self, sup: &mut Supervisor, msg: &JointState) {
         let s = &self.shared.stats;
         let others = &self.shared.other_sims;
         let origin = wire::Origin {
@@ -87,34 +85,29 @@ impl Sim {
                 }
             }
             Err(r) => s.reject_command(r),
-            Ok(c) => match self.sup.offer(c.source, c.stamp_ns, c.actuation) {
-                crate::supervisor::Offer::Accepted => inc(&s.applied_commands),
-                crate::supervisor::Offer::Standby => inc(&s.standby_commands),
-                crate::supervisor::Offer::Duplicate => s.reject_command(Reject::Duplicate),
-                crate::supervisor::Offer::WrongStamp => s.reject_command(Reject::WrongStamp),
-                crate::supervisor::Offer::Late => s.reject_command(Reject::Late),
-                crate::supervisor::Offer::TooManySources => {
-                    s.reject_command(Reject::TooManySources)
-                }
+            Ok(c) => match sup.offer(c.source, c.stamp_ns, c.actuation) {
+                Offer::Accepted => inc(&s.applied_commands),
+                Offer::Standby => inc(&s.standby_commands),
+                Offer::Duplicate => s.reject_command(Reject::Duplicate),
+                Offer::WrongStamp => s.reject_command(Reject::WrongStamp),
+                Offer::Late => s.reject_command(Reject::Late),
+                Offer::TooManySources => s.reject_command(Reject::TooManySources),
             },
         }
     }
 
-    /// Wait for the active controller's command until `deadline`, calling
-    /// `on_retry` every `retry` (lockstep republishes the state there).
-    pub(super) fn wait_for_command(
-        &mut self,
-        stream: &mut impl CommandStream,
-        deadline: Instant,
-        retry: Option<Duration>,
-    ) -> Waited {
-        if self.sup.active().is_empty() {
+    /// Wait for the active controller's command until `wait_until`,
+    /// republishing `state` every `retry` (lockstep).
+    pub(super) fn wait_for_command(&mut self, sup: &mut Supervisor, state: &TickOutput) -> Waited {
+        if sup.active().is_empty() {
             return Waited::Timeout;
         }
+        let deadline = self.wait_until;
+        let retry = self.retry;
         let mut next_retry = retry.map(|r| Instant::now() + r);
-        while !self.sup.has_command() {
+        while !sup.has_command() {
             if self.shared.shutdown.load(Ordering::Relaxed) {
-                return Waited::Shutdown;
+                return Waited::Stopped;
             }
             let now = Instant::now();
             if now >= deadline {
@@ -126,11 +119,11 @@ impl Sim {
                 wake = wake.min(r);
             }
             let got = smol::block_on(futures::future::select(
-                stream.next(),
+                self.stream.next(),
                 smol::Timer::at(wake),
             ));
             match got {
-                Either::Left((Some(Ok((msg, _info))), _)) => self.handle_command(&msg),
+                Either::Left((Some(Ok((msg, _info))), _)) => self.handle_command(sup, &msg),
                 Either::Left((Some(Err(e)), _)) => {
                     self.reject_undecodable_command();
                     tracing::debug!("undecodable /joint_command sample: {e:?}");
@@ -139,7 +132,8 @@ impl Sim {
                 Either::Right(_) => {
                     if let (Some(r), Some(at)) = (retry, next_retry) {
                         if Instant::now() >= at {
-                            self.publish_state();
+                            // The latency still counts from the first publish.
+                            publish_state(self.ep, self.shared, self.joint, state);
                             next_retry = Some(Instant::now() + r);
                         }
                     }
@@ -151,10 +145,10 @@ impl Sim {
 
     /// Drain what is already queued on `/joint_command` without waiting, so
     /// standby traffic never piles up (bounded per tick).
-    pub(super) fn drain_commands(&mut self, commands: &Subscription<JointState>) {
+    pub(super) fn drain_commands(&mut self, sup: &mut Supervisor) {
         for _ in 0..256 {
-            match commands.take_seed(self.seeds.command()) {
-                Ok(Some((msg, _))) => self.handle_command(&msg),
+            match self.commands.take_seed(self.seeds.command()) {
+                Ok(Some((msg, _))) => self.handle_command(sup, &msg),
                 Ok(None) => break,
                 Err(_) => self.reject_undecodable_command(),
             }
@@ -172,6 +166,40 @@ impl Sim {
         self.shared.stats.reject_command(r);
     }
 
+    /// World-frame torque of the valid `/impulse` messages queued for the
+    /// tick whose state is stamped `sim_ns` (bounded per tick).
+    pub(super) fn take_impulses(&mut self, sim_ns: i64) -> [f64; 3] {
+        let mut total = [0.0; 3];
+        let wall_ns = wall_now_ns();
+        for _ in 0..256 {
+            match self.ep.impulses.take_seed(self.seeds.impulse()) {
+                Ok(Some((msg, _))) => {
+                    match wire::validate_impulse(&msg, sim_ns, wall_ns, self.max_torque_nm) {
+                        Ok(t) => {
+                            for i in 0..3 {
+                                total[i] += t[i];
+                            }
+                            inc(&self.shared.stats.impulses_applied);
+                        }
+                        Err(r) => self.shared.stats.reject_impulse(r),
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    let r = self
+                        .seeds
+                        .impulse
+                        .take()
+                        .map_or(Reject::Undecodable, wire::Overflow::reject_impulse);
+                    self.shared.stats.reject_impulse(r);
+                }
+            }
+        }
+        total
+    }
+}
+
+impl Sim {
     /// Between ticks: ask discovery for other writers of the state topic
     /// (at most every few hundred ms) and report a change of episode once.
     pub(super) fn watch_other_sims(&mut self) {
@@ -199,45 +227,5 @@ impl Sim {
             }
             None => {}
         }
-    }
-
-    /// World-frame impulse torque for this tick: the topic plus the schedule.
-    pub(super) fn collect_impulses(&mut self, tick: u64) -> [f64; 3] {
-        let mut total = [0.0; 3];
-        let sim_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
-        let wall_ns = wall_now_ns();
-        for _ in 0..256 {
-            match self.ep.impulses.take_seed(self.seeds.impulse()) {
-                Ok(Some((msg, _))) => {
-                    match wire::validate_impulse(&msg, sim_ns, wall_ns, self.cfg.max_torque_nm) {
-                        Ok(t) => {
-                            for i in 0..3 {
-                                total[i] += t[i];
-                            }
-                            inc(&self.shared.stats.impulses_applied);
-                        }
-                        Err(r) => self.shared.stats.reject_impulse(r),
-                    }
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    let r = self
-                        .seeds
-                        .impulse
-                        .take()
-                        .map_or(Reject::Undecodable, wire::Overflow::reject_impulse);
-                    self.shared.stats.reject_impulse(r);
-                }
-            }
-        }
-        let scheduled = schedule::torque_at_tick(&self.cfg.impulses, tick, self.cfg.period_s());
-        if scheduled != 0.0 {
-            let axis = self.scenario.joint_axis_world();
-            for i in 0..3 {
-                total[i] += scheduled * axis[i];
-            }
-            inc(&self.shared.stats.impulses_applied);
-        }
-        total
     }
 }

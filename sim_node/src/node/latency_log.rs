@@ -17,7 +17,7 @@ pub(super) struct TickRecord {
     latency_us: u32,
     /// Tick start after its grid time, µs (real-time mode).
     lateness_us: u32,
-    source: u8,
+    source: Source,
 }
 
 impl Sim {
@@ -40,11 +40,7 @@ impl Sim {
                 latency_us: latency
                     .map_or(u32::MAX, |l| l.as_micros().min(u32::MAX as u128 - 1) as u32),
                 lateness_us: lateness.as_micros().min(u32::MAX as u128) as u32,
-                source: match d.source {
-                    Source::Active => 0,
-                    Source::Held => 1,
-                    Source::Fallback => 2,
-                },
+                source: d.source,
             });
         }
     }
@@ -63,8 +59,14 @@ impl Sim {
             } else {
                 r.latency_us.to_string()
             };
-            let src = ["active", "held", "fallback"][r.source as usize];
-            writeln!(w, "{},{},{},{}", r.tick, lat, r.lateness_us, src)?;
+            writeln!(
+                w,
+                "{},{},{},{}",
+                r.tick,
+                lat,
+                r.lateness_us,
+                r.source.label()
+            )?;
         }
         w.flush()?;
         Ok(())

@@ -8,7 +8,9 @@ use msgs::JointState;
 use ros2_client::Subscription;
 use tracing::info;
 
-use super::intake::{CommandStream, Waited};
+use sim_loop::Waited;
+
+use super::intake::CommandStream;
 use super::services::ControlRequest;
 use super::Sim;
 use crate::timing::{sleep_until, Grid};
@@ -34,7 +36,7 @@ impl Sim {
                 0u64,
             )
         });
-        let mut first = !self.sup.active().is_empty();
+        let mut first = !self.core.supervisor().active().is_empty();
         let started = Instant::now();
         loop {
             if !self.serve_controls(ctl, commands, stream, paused, &mut pace) {
@@ -50,11 +52,11 @@ impl Sim {
             };
             let w = self.one_tick(commands, stream, until, Some(retry), Duration::ZERO);
             match w {
-                Waited::Shutdown => break,
+                Waited::Stopped => break,
                 Waited::Timeout if first => bail!(
                     "lockstep: active controller '{}' did not answer the state at t = 0 within {} s \
                      (is it running, with the same ROS_DOMAIN_ID = {}?)",
-                    self.sup.active(),
+                    self.core.supervisor().active(),
                     self.cfg.start_timeout_s,
                     self.node.domain_id()
                 ),
@@ -63,7 +65,7 @@ impl Sim {
             if first {
                 info!(
                     "lockstep: '{}' matched both ways after {:.3} s; running",
-                    self.sup.active(),
+                    self.core.supervisor().active(),
                     started.elapsed().as_secs_f64()
                 );
                 first = false;

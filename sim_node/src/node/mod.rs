@@ -1,7 +1,9 @@
 //! The ROS 2 adapter of the sim: wires the ODE [`Scenario`], the
 //! [`Supervisor`] and the fixed-grid clock to DDS topics, parameters and
-//! services. Everything that decides *what* to apply lives in the pure modules;
-//! this module only moves data between them and the wire.
+//! services. Everything that decides *what* to apply lives in the pure modules,
+//! and the order of a tick is `sim_loop`'s [`TickCore::tick`] (the same for
+//! the in-process runner and the benchmark); this module only moves data
+//! between them and the wire (`io::NodeIo`).
 //!
 //! Threads: the tick loop (this module's [`run`], which owns the scenario and
 //! the topic endpoints), the ros2-client spinner (parameter services), a
@@ -13,6 +15,7 @@
 mod diagnostics;
 mod endpoints;
 mod intake;
+mod io;
 mod latency_log;
 mod lockstep;
 mod params;
@@ -26,8 +29,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context as _};
 use msgs::{JointState, Time};
-use ros2_client::{Node, NodeName, NodeOptions, ParameterValue, Subscription};
-use sim_core::{Actuation, Scenario, TickInput, TickOutput};
+use ros2_client::{Node, NodeName, NodeOptions, Subscription};
+use sim_core::Scenario;
+use sim_loop::{TickCore, TickReport, Waited};
 use tracing::{error, info, warn};
 
 use crate::config::{Mode, SimConfig};
@@ -39,8 +43,9 @@ use crate::supervisor::{
 use crate::wire::Limits;
 use msgs::param_table::Choice;
 
-use endpoints::{make_endpoints, Endpoints};
-use intake::{CommandStream, Waited};
+use endpoints::{make_endpoints, publish_active, Endpoints};
+use intake::CommandStream;
+use io::NodeIo;
 use latency_log::TickRecord;
 use services::{start_services, ControlRequest};
 
@@ -114,15 +119,15 @@ fn stamp_of(sim_time_s: f64) -> Time {
 /// The tick loop and everything it owns.
 struct Sim {
     cfg: SimConfig,
-    scenario: Scenario,
+    /// The scenario, the supervisor and the last state, run one tick at a
+    /// time by the sequence every caller shares.
+    core: TickCore,
     joint: &'static str,
-    sup: Supervisor,
     shared: Arc<Shared>,
     ep: Endpoints,
     node: Node,
     diag_events: smol::channel::Sender<()>,
     limits: Limits,
-    last_state: TickOutput,
     log: Vec<TickRecord>,
     period: Duration,
     /// The watchdog label last shown in diagnostics.
@@ -210,18 +215,16 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         max_torque_nm: cfg.max_torque_nm,
         max_velocity_rad_s: cfg.max_velocity_rad_s,
     };
-    let last_state = scenario.state();
+    let core = TickCore::new(scenario, sup, cfg.impulses.clone());
     let mut sim = Sim {
         cfg,
-        scenario,
+        core,
         joint,
-        sup,
         shared,
         ep,
         node,
         diag_events: diag_tx,
         limits,
-        last_state,
         log: Vec::with_capacity(log_capacity),
         period,
         last_watchdog: None,
@@ -238,8 +241,8 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         sim.cfg.substeps,
         sim.cfg.active
     );
-    info!("plant: {:?}", sim.scenario.plant());
-    sim.publish_active();
+    info!("plant: {:?}", sim.core.scenario().plant());
+    publish_active(&sim.ep, sim.core.supervisor().active());
     let result = sim.run_loop(&ctl_rx, &commands);
     sim.write_log()?;
     let s = &sim.shared.stats;
@@ -257,6 +260,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
 impl Sim {
     fn note_decision(&mut self, d: &Decision) {
         let s = &self.shared.stats;
+        let sup = self.core.supervisor();
         match d.source {
             Source::Active => {}
             Source::Held => inc(&s.stale_ticks),
@@ -271,19 +275,19 @@ impl Sim {
             inc(&s.lost_events);
             error!(
                 "active controller '{}' lost after {} stale ticks: applying fallback '{}'",
-                self.sup.active(),
-                self.sup.config().command_timeout_ticks,
-                FallbackKind::of_fallback(&self.sup.config().fallback).name()
+                sup.active(),
+                sup.config().command_timeout_ticks,
+                FallbackKind::of_fallback(&sup.config().fallback).name()
             );
-            let active = self.sup.active().to_owned();
+            let active = sup.active().to_owned();
             self.shared.snapshot(|snap| {
                 snap.lost_controller = Some(active.clone());
                 snap.last_event = format!("lost {active}");
             });
         }
         if d.recovered {
-            info!("active controller '{}' is back", self.sup.active());
-            let active = self.sup.active().to_owned();
+            info!("active controller '{}' is back", sup.active());
+            let active = sup.active().to_owned();
             self.shared.snapshot(|snap| {
                 snap.lost_controller = None;
                 snap.last_event = format!("recovered {active}");
@@ -296,7 +300,9 @@ impl Sim {
         }
     }
 
-    fn begin_tick(&mut self) {
+    /// Watchdog parameters set since the last tick take effect at this
+    /// boundary.
+    fn take_watchdog_params(&mut self) {
         if self.shared.watchdog_dirty.swap(false, Ordering::Acquire) {
             let cfg = self
                 .shared
@@ -306,72 +312,30 @@ impl Sim {
                 .cfg
                 .clone();
             let fallback = cfg.fallback;
-            self.sup.set_config(cfg);
+            self.core.supervisor_mut().set_config(cfg);
             self.shared.snapshot(|snap| snap.fallback = fallback);
-        }
-        let stamp_ns = stamp_of(self.last_state.sim_time_s).to_nanos();
-        if let Some(ev) = self.sup.begin_tick(stamp_ns) {
-            inc(&self.shared.stats.switches);
-            info!(
-                "active controller: '{}' -> '{}'{} at t = {:.6} s",
-                ev.from,
-                ev.to,
-                if ev.failover { " (failover)" } else { "" },
-                self.last_state.sim_time_s
-            );
-            self.publish_active();
-            let to = ev.to.clone();
-            self.shared.snapshot(|snap| {
-                snap.active = to.clone();
-                snap.last_event = format!(
-                    "{} {} -> {}",
-                    if ev.failover { "failover" } else { "switch" },
-                    ev.from,
-                    to
-                );
-            });
-            if ev.failover {
-                // Keep the parameter truthful; the set action re-queues the
-                // same name, which the supervisor ignores.
-                if let Err(e) = self
-                    .node
-                    .set_parameter("active_controller", ParameterValue::String(ev.to.clone()))
-                {
-                    warn!("could not update parameter active_controller: {e}");
-                }
-            }
-            let _ = self.diag_events.try_send(());
         }
     }
 
-    /// Apply the decision and step ODE by one control period.
-    fn step_physics(&mut self, decision: &Decision) {
-        let tick = self.last_state.tick;
-        let impulse = self.collect_impulses(tick);
-        let input = TickInput {
-            actuation: decision.actuation,
-            impulse_torque_nm: impulse,
-        };
-        match self.scenario.tick(&input) {
-            Ok(out) => self.last_state = out,
-            Err(e) => {
-                // Validation upstream makes this unreachable in practice; if it
-                // happens the world is untouched, so step with zero torque.
-                warn!("tick refused ({e}); stepping with zero torque");
-                let safe = TickInput {
-                    actuation: Actuation::Torque { torque_nm: 0.0 },
-                    impulse_torque_nm: [0.0; 3],
-                };
-                match self.scenario.tick(&safe) {
-                    Ok(out) => self.last_state = out,
-                    Err(e) => error!("zero-torque tick refused too: {e}"),
-                }
+    /// What the node does with a tick's report besides the decision: count
+    /// it, log a refused input, publish the sim time.
+    fn note_report(&self, r: &TickReport) {
+        let s = &self.shared.stats;
+        if r.scheduled_impulse_nm != 0.0 {
+            inc(&s.impulses_applied);
+        }
+        if let Some(f) = &r.refused {
+            // Validation upstream makes this unreachable in practice; the
+            // tick was stepped with zero torque instead.
+            warn!("tick refused ({}); stepping with zero torque", f.error);
+            if let Some(e) = &f.zero_torque_error {
+                error!("zero-torque tick refused too: {e}");
             }
         }
-        inc(&self.shared.stats.ticks);
+        inc(&s.ticks);
         self.shared
             .sim_time_bits
-            .store(self.last_state.sim_time_s.to_bits(), Ordering::Relaxed);
+            .store(self.core.state().sim_time_s.to_bits(), Ordering::Relaxed);
     }
 
     fn done(&self) -> bool {
@@ -379,12 +343,12 @@ impl Sim {
             return true;
         }
         match self.cfg.duration_s {
-            Some(d) => self.last_state.sim_time_s >= d - 1e-9,
+            Some(d) => self.core.state().sim_time_s >= d - 1e-9,
             None => false,
         }
     }
 
-    /// One whole tick: boundary, publish, wait, decide, step.
+    /// One whole tick ([`TickCore::tick`]) over DDS, then its bookkeeping.
     fn one_tick(
         &mut self,
         commands: &Subscription<JointState>,
@@ -393,22 +357,33 @@ impl Sim {
         retry: Option<Duration>,
         lateness: Duration,
     ) -> Waited {
-        self.begin_tick();
-        self.publish_state();
-        let published = Instant::now();
-        let waited = self.wait_for_command(stream, wait_until, retry);
-        if let Waited::Shutdown = waited {
-            return waited;
-        }
-        let latency = matches!(waited, Waited::Got).then(|| published.elapsed());
-        let decision = self.sup.decide(self.last_state.omega_rad_s);
-        self.note_decision(&decision);
-        let tick = self.last_state.tick;
-        self.step_physics(&decision);
-        self.drain_commands(commands);
+        self.take_watchdog_params();
+        let mut io = NodeIo {
+            ep: &self.ep,
+            shared: &self.shared,
+            node: &self.node,
+            diag_events: &self.diag_events,
+            joint: self.joint,
+            limits: self.limits,
+            max_torque_nm: self.cfg.max_torque_nm,
+            seeds: &self.seeds,
+            commands,
+            stream,
+            wait_until,
+            retry,
+            published: None,
+            latency: None,
+        };
+        let r = self.core.tick(&mut io);
+        let latency = io.latency;
+        let Some(d) = r.decision else {
+            return r.waited;
+        };
+        self.note_decision(&d);
+        self.note_report(&r);
         self.watch_other_sims();
-        self.record(tick, latency, lateness, &decision);
-        waited
+        self.record(r.tick, latency, lateness, &d);
+        r.waited
     }
 
     fn run_loop(

@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 use msgs::JointState;
 use ros2_client::Subscription;
 
-use super::intake::{CommandStream, Waited};
+use sim_loop::Waited;
+
+use super::intake::CommandStream;
 use super::services::ControlRequest;
 use super::Sim;
 use crate::stats::inc;
@@ -40,7 +42,7 @@ impl Sim {
                 .tick_jitter
                 .record_us(lateness.as_micros() as u64);
             let w = self.one_tick(commands, stream, due + deadline, None, lateness);
-            if let Waited::Shutdown = w {
+            if w == Waited::Stopped {
                 break;
             }
             let (g, k) = grid.as_mut().expect("real-time grid");

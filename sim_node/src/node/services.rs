@@ -144,7 +144,7 @@ impl Sim {
                     format!(
                         "{} at t = {:.6} s",
                         if p { "paused" } else { "running" },
-                        self.last_state.sim_time_s
+                        self.core.state().sim_time_s
                     ),
                 ));
                 if was && !p {
@@ -162,9 +162,7 @@ impl Sim {
             }
             Control::Step => After::Step(req.reply),
             Control::Reset => {
-                self.scenario.reset();
-                self.last_state = self.scenario.state();
-                self.sup.reset();
+                self.core.reset();
                 self.shared
                     .sim_time_bits
                     .store(0f64.to_bits(), Ordering::Relaxed);
@@ -219,7 +217,7 @@ impl Sim {
                     let until = Instant::now() + Duration::from_secs_f64(wait);
                     // The tick publishes the state (and /clock) at this time,
                     // then steps physics one period further.
-                    let published = self.last_state.sim_time_s;
+                    let published = self.core.state().sim_time_s;
                     self.one_tick(commands, stream, until, retry, Duration::ZERO);
                     let _ = reply.try_send((
                         true,
