@@ -4,7 +4,7 @@
 //! the parameters with their descriptors and checks every run-time set by
 //! the same rule before the law itself validates the result.
 
-use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamTable, Rule};
 use msgs::scenario::ScenarioKind;
 
 /// How the node applies a value.

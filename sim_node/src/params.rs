@@ -4,7 +4,7 @@
 //! through it, and the node declares, validates and applies run-time sets
 //! through it (`node/params.rs`).
 
-use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamSpec, ParamTable, Rule};
+use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamTable, Rule};
 
 /// How the node applies a value of a parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
