@@ -1,5 +1,9 @@
 //! `reproduce figN`: the paper's figures from the theory and from in-process lockstep runs.
 //!
+//! One file on purpose (~900 lines): one function per figure of the paper, each next to the
+//! shared setup (scenarios, the unit impulse, the settle rule) it must agree with, so a reader
+//! checks a figure against the paper in one place.
+//!
 //! Every run uses the paper's setup (ODE defaults of `sim_core`: m = l = 1, g = 9.81, 30 Hz,
 //! one ODE step per tick unless stated) and the paper's excitation: a unit impulse, 1 N·m held
 //! for the one tick at t = 0. Settle times use the textbook 2 % band (`|θ|` < 2 % of the run's
