@@ -15,7 +15,6 @@ pub mod node;
 pub mod params;
 pub mod stats;
 pub mod timing;
-#[allow(missing_docs)]
 pub mod wire;
 
 /// The pure tick sequence, arbitration and impulse schedule live in

@@ -46,7 +46,9 @@ pub fn split_source(frame_id: &str) -> (&str, Option<&str>) {
 /// ambiguous).
 #[derive(Clone, Copy, Debug)]
 pub struct Origin<'a> {
+    /// This sim's instance (`<node name>#<8 hex>`, its states' frame_id).
     pub instance: &'a str,
+    /// True while another publisher of the state topic is known.
     pub other_sims: bool,
 }
 
@@ -57,13 +59,16 @@ pub struct ValidCommand<'a> {
     pub source: &'a str,
     /// header.stamp in ns: the stamp of the state it answers.
     pub stamp_ns: i64,
+    /// What the command asks the joint to do.
     pub actuation: Actuation,
 }
 
 /// Limits applied to incoming commands.
 #[derive(Clone, Copy, Debug)]
 pub struct Limits {
+    /// Commands with |torque| above this are rejected, N·m.
     pub max_torque_nm: f64,
+    /// Motor commands with |velocity| above this are rejected, rad/s.
     pub max_velocity_rad_s: f64,
 }
 

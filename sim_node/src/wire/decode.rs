@@ -86,14 +86,18 @@ impl OverflowCell {
 /// A seed that decodes a [`JointState`] within `limits`.
 #[derive(Clone, Debug)]
 pub struct JointStateSeed {
+    /// What the sample may hold at most.
     pub limits: DecodeLimits,
+    /// Where a refusal leaves the bound it broke.
     pub overflow: OverflowCell,
 }
 
 /// A seed that decodes a [`WrenchStamped`] within `limits`.
 #[derive(Clone, Debug)]
 pub struct WrenchStampedSeed {
+    /// What the sample may hold at most.
     pub limits: DecodeLimits,
+    /// Where a refusal leaves the bound it broke.
     pub overflow: OverflowCell,
 }
 
