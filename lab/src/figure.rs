@@ -496,21 +496,46 @@ fn ensure_parent(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Render `fig` to a PNG at `png`, and to an SVG at `svg` when given.
-pub fn render(fig: &Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
+/// What the backends draw: a [`Figure`] or a [`HeatMap`], at its pixel size.
+trait Drawable {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+impl Drawable for Figure {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw_figure(root, self)
+    }
+}
+
+/// Render `d` to a PNG at `png`, and to an SVG at `svg` when given.
+fn render_to(d: &impl Drawable, png: &Path, svg: Option<&Path>) -> Result<()> {
     ensure_parent(png)?;
     {
-        let root = BitMapBackend::new(png, fig.size).into_drawing_area();
-        draw_figure(&root, fig)?;
+        let root = BitMapBackend::new(png, d.size()).into_drawing_area();
+        d.draw(&root)?;
         root.present().map_err(perr)?;
     }
     if let Some(svg) = svg {
         ensure_parent(svg)?;
-        let root = SVGBackend::new(svg, fig.size).into_drawing_area();
-        draw_figure(&root, fig)?;
+        let root = SVGBackend::new(svg, d.size()).into_drawing_area();
+        d.draw(&root)?;
         root.present().map_err(perr)?;
     }
     Ok(())
+}
+
+/// Render `fig` to a PNG at `png`, and to an SVG at `svg` when given.
+pub fn render(fig: &Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
+    render_to(fig, png, svg)
 }
 
 #[cfg(test)]

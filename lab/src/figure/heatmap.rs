@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{ensure_parent, finite_range, pad, perr};
+use super::{finite_range, pad, perr};
 use crate::Result;
 
 /// A grid of values over `xs × ys` (cell centres), e.g. settle time over K₁ × K₂.
@@ -192,19 +192,19 @@ where
     Ok(())
 }
 
+impl super::Drawable for HeatMap {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw_heatmap(root, self)
+    }
+}
+
 /// Render a heat map to PNG (and SVG).
 pub fn render_heatmap(hm: &HeatMap, png: &Path, svg: Option<&Path>) -> Result<()> {
-    ensure_parent(png)?;
-    {
-        let root = BitMapBackend::new(png, hm.size).into_drawing_area();
-        draw_heatmap(&root, hm)?;
-        root.present().map_err(perr)?;
-    }
-    if let Some(svg) = svg {
-        ensure_parent(svg)?;
-        let root = SVGBackend::new(svg, hm.size).into_drawing_area();
-        draw_heatmap(&root, hm)?;
-        root.present().map_err(perr)?;
-    }
-    Ok(())
+    super::render_to(hm, png, svg)
 }
