@@ -3,11 +3,14 @@
 - Two sims on one domain by mistake: each names its instance in its states'
   frame_id, a controller follows one instance and echoes it, a sim applies
   no command answering the other's state, and both report ERROR.
-- A huge /joint_command (10^6 names, or a 10 MB frame_id) is refused without
-  stalling the tick: 0 overruns, 0 losses of the active controller.
+- A huge /joint_command (10^6 names, or a 10 MB frame_id) is refused by DDS
+  on its first fragment (`too_large`), one under the sample limit but over
+  the decoding bounds (40,000 names, a 500 kB frame_id) by the bounded
+  decoder; neither stalls the tick: 0 overruns, 0 losses of the active
+  controller.
 - A flood of commands with the active controller's name and wrong stamps:
   the active controller's in-time command still wins every tick.
-- An /impulse with a huge frame_id is refused and counted, not applied.
+- An /impulse with a huge or a long frame_id is refused and counted, not applied.
 """
 
 from __future__ import annotations
@@ -170,24 +173,29 @@ def test_a_huge_command_does_not_stall_the_tick(stack, ros_factory, tmp_path):
     assert wait_until(lambda: pub.get_subscription_count() >= 1, 10)
     time.sleep(0.5)
     c0, l0 = values(diag, "commands"), values(diag, "loop")
-    huge_names = JointState()
-    huge_names.header.frame_id = "lqr"
-    huge_names.name = ["ankle"] * 1_000_000
-    huge_names.effort = [0.0] * 1_000_000
-    huge_frame = JointState()
-    huge_frame.header.frame_id = "x" * 10_000_000
-    huge_frame.name = ["ankle"]
-    huge_frame.effort = [0.0]
-    for m in (huge_names, huge_frame, huge_names, huge_frame, huge_names):
+
+    def command(frame_id: str, joints: int) -> JointState:
+        m = JointState()
+        m.header.frame_id = frame_id
+        m.name = ["ankle"] * joints
+        m.effort = [0.0] * joints
+        return m
+
+    # Over msgs::MAX_SAMPLE_BYTES (1 MiB): ~20 MB and 10 MB.
+    huge_names, huge_frame = command("lqr", 1_000_000), command("x" * 10_000_000, 1)
+    # Under it, over the decoding bounds (64 elements, 256-byte strings).
+    long_names, long_frame = command("lqr", 40_000), command("x" * 500_000, 1)
+    for m in (huge_names, long_names, huge_frame, long_frame, huge_names, huge_frame, huge_names):
         pub.publish(m)
-        time.sleep(1.2)
+        time.sleep(1.0)
     assert wait_until(lambda: not sim.alive(), 30), "sim did not finish its --duration"
     assert sim.proc.returncode == 0, sim.output()[-3000:]
 
     c1 = values(diag, "commands")
-    got = {r: int(c1[f"rejected_command_{r}"]) - int(c0[f"rejected_command_{r}"]) for r in ("bad_length", "no_source")}
+    got = {r: int(c1[f"rejected_command_{r}"]) - int(c0[f"rejected_command_{r}"])
+           for r in ("too_large", "bad_length", "no_source")}
     print("huge commands counted:", got)
-    assert got["bad_length"] >= 1 and got["no_source"] >= 1, got
+    assert got == {"too_large": 5, "bad_length": 1, "no_source": 1}, got
     rows = tick_rows(log)
     period_us = 1e6 / 30
     first_active = next(i for i, r in enumerate(rows) if r["source"] == "active")
@@ -269,7 +277,8 @@ def test_an_impulse_with_a_huge_frame_id_is_refused_and_counted(stack, ros_facto
     i1 = values(diag, "impulses")
     print("impulses:", {k: v for k, v in i1.items() if v != "0"})
     assert int(i1["applied"]) == 0, i1
-    assert int(i1.get("rejected_impulse_bad_frame_id", 0)) == 2, i1
+    assert int(i1.get("rejected_impulse_too_large", 0)) == 1, i1
+    assert int(i1.get("rejected_impulse_bad_frame_id", 0)) == 1, i1
     # A valid one still lands.
     assert ros.impulse((0.0, 1.0, 0.0))
     assert wait_until(lambda: int(values(diag, "impulses").get("applied", 0)) == 1, 5), values(diag, "impulses")

@@ -92,13 +92,28 @@ pub fn parse_lease(value: Option<&str>) -> Result<Option<std::time::Duration>, C
     }
 }
 
+/// The largest serialized user sample, in bytes, that our nodes' DDS readers
+/// accept; a larger one is refused on its first fragment, before anything is
+/// allocated or assembled for it, and reported as `SampleRejected` (the sim
+/// counts it as `too_large`).
+///
+/// Without a bound one huge sample costs the participant's single event
+/// loop its whole size in reassembly, and under load the repair of its lost
+/// fragments floods the socket that the active controller's commands arrive
+/// on. 1 MiB is far above any sample of the contract (a 64-joint
+/// `JointState`, an 11 kB `/diagnostics`, a parameter request with a 60 kB
+/// string) and far below what a hostile sender can publish.
+pub const MAX_SAMPLE_BYTES: usize = 1 << 20;
+
 /// A context on the given domain.
 pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
     if domain > MAX_DOMAIN_ID {
         return Err(ContextError::OutOfRange(i64::from(domain)));
     }
     let lease = parse_lease(std::env::var(LEASE_ENV).ok().as_deref())?;
-    let mut builder = rustdds::DomainParticipantBuilder::new(domain).user_traffic_multicast(false);
+    let mut builder = rustdds::DomainParticipantBuilder::new(domain)
+        .user_traffic_multicast(false)
+        .max_sample_size(Some(MAX_SAMPLE_BYTES));
     if let Some(lease) = lease {
         builder = builder.participant_lease(lease, lease / 4);
     }

@@ -33,7 +33,9 @@ pub mod scenario;
 pub mod time;
 pub mod types;
 
-pub use context::{domain_id_from_env, ros_context, ros_context_for_domain, ContextError};
+pub use context::{
+    domain_id_from_env, ros_context, ros_context_for_domain, ContextError, MAX_SAMPLE_BYTES,
+};
 pub use types::*;
 
 /// Topic names of the stack (absolute ROS names).

@@ -146,11 +146,14 @@ pub enum Reject {
     AmbiguousSource,
     /// An impulse whose frame_id is too long or has control characters.
     BadFrameId,
+    /// A sample over `msgs::MAX_SAMPLE_BYTES`, refused by DDS before it was
+    /// assembled or decoded.
+    TooLarge,
 }
 
 impl Reject {
     /// Every reason, in the order of the diagnostics keys.
-    pub const ALL: [Reject; 13] = [
+    pub const ALL: [Reject; 14] = [
         Reject::Undecodable,
         Reject::BadLength,
         Reject::NonFinite,
@@ -164,6 +167,7 @@ impl Reject {
         Reject::OtherSim,
         Reject::AmbiguousSource,
         Reject::BadFrameId,
+        Reject::TooLarge,
     ];
 
     /// The reason's name in the diagnostics keys (`rejected_command_<label>`).
@@ -182,6 +186,7 @@ impl Reject {
             Reject::OtherSim => "other_sim",
             Reject::AmbiguousSource => "ambiguous_source",
             Reject::BadFrameId => "bad_frame_id",
+            Reject::TooLarge => "too_large",
         }
     }
 }

@@ -4,9 +4,13 @@
 //! Samples are decoded on the tick thread, so they are decoded with the
 //! bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`] costs a
 //! few elements' decoding, is counted under the reason its oversized field
-//! earns, and never allocates its full size.
+//! earns, and never allocates its full size. A sample over
+//! [`msgs::MAX_SAMPLE_BYTES`] never gets that far: DDS refuses it on its first
+//! fragment (see `msgs::ros_context`) and reports it, and it is counted here
+//! as `too_large`.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use futures::{future::Either, StreamExt};
@@ -42,6 +46,31 @@ impl<T> CommandStream for T where
 pub(super) struct Seeds {
     command: OverflowCell,
     impulse: OverflowCell,
+    commands_refused: RefusedTotal,
+    impulses_refused: RefusedTotal,
+}
+
+/// The running total of samples a subscription's DataReader refused for
+/// their size, as its `SampleRejected` status last reported it. The total,
+/// not each event, is what counts: the status queue is short and may drop
+/// events when many samples are refused between two ticks.
+#[derive(Clone, Debug, Default)]
+struct RefusedTotal(Arc<AtomicI32>);
+
+impl RefusedTotal {
+    /// Drain the subscription's status queue; how many samples were refused
+    /// since the previous call.
+    fn new_refusals<M: 'static>(&self, sub: &Subscription<M>) -> u64 {
+        let mut newest = self.0.load(Ordering::Relaxed);
+        let before = newest;
+        while let Some(status) = sub.try_recv_status() {
+            if let rustdds::DataReaderStatus::SampleRejected { count, .. } = status {
+                newest = newest.max(count.count());
+            }
+        }
+        self.0.store(newest, Ordering::Relaxed);
+        u64::try_from(newest - before).unwrap_or(0)
+    }
 }
 
 impl Seeds {
@@ -146,6 +175,9 @@ impl<S: CommandStream> NodeIo<'_, S> {
     /// Drain what is already queued on `/joint_command` without waiting, so
     /// standby traffic never piles up (bounded per tick).
     pub(super) fn drain_commands(&mut self, sup: &mut Supervisor) {
+        for _ in 0..self.seeds.commands_refused.new_refusals(self.commands) {
+            self.shared.stats.reject_command(Reject::TooLarge);
+        }
         for _ in 0..256 {
             match self.commands.take_seed(self.seeds.command()) {
                 Ok(Some((msg, _))) => self.handle_command(sup, &msg),
@@ -171,6 +203,9 @@ impl<S: CommandStream> NodeIo<'_, S> {
     pub(super) fn take_impulses(&mut self, sim_ns: i64) -> [f64; 3] {
         let mut total = [0.0; 3];
         let wall_ns = wall_now_ns();
+        for _ in 0..self.seeds.impulses_refused.new_refusals(&self.ep.impulses) {
+            self.shared.stats.reject_impulse(Reject::TooLarge);
+        }
         for _ in 0..256 {
             match self.ep.impulses.take_seed(self.seeds.impulse()) {
                 Ok(Some((msg, _))) => {
