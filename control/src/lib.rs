@@ -10,6 +10,7 @@
 
 pub mod expm;
 pub mod law;
+pub mod leg;
 pub mod lqr;
 pub mod model;
 pub mod theory;
