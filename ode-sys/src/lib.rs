@@ -300,6 +300,19 @@ unsafe extern "C" {
         radius: dReal,
         length: dReal,
     );
+    pub fn dMassSetParameters(
+        m: *mut dMass,
+        the_mass: dReal,
+        cgx: dReal,
+        cgy: dReal,
+        cgz: dReal,
+        i11: dReal,
+        i22: dReal,
+        i33: dReal,
+        i12: dReal,
+        i13: dReal,
+        i23: dReal,
+    );
     pub fn dMassTranslate(m: *mut dMass, x: dReal, y: dReal, z: dReal);
     pub fn dMassAdd(a: *mut dMass, b: *const dMass);
 
@@ -356,6 +369,7 @@ unsafe extern "C" {
     pub fn dGeomDestroy(geom: dGeomID);
     pub fn dGeomSetBody(geom: dGeomID, body: dBodyID);
     pub fn dGeomGetBody(geom: dGeomID) -> dBodyID;
+    pub fn dGeomSetOffsetPosition(geom: dGeomID, x: dReal, y: dReal, z: dReal);
     pub fn dGeomSetData(geom: dGeomID, data: *mut c_void);
     pub fn dGeomGetData(geom: dGeomID) -> *mut c_void;
 }

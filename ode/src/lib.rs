@@ -268,6 +268,26 @@ impl Mass {
         Self::checked(m)
     }
 
+    /// Total mass `mass` with its centre of mass at the body origin and the principal moments of
+    /// inertia `inertia` = `[I_xx, I_yy, I_zz]` about the body axes (`dMassSetParameters` with
+    /// no products of inertia): for a body whose inertia is given rather than derived from a
+    /// shape.
+    pub fn principal(mass: f64, inertia: [f64; 3]) -> Result<Mass, OdeError> {
+        positive(mass, "mass")?;
+        for i in inertia {
+            positive(i, "principal moment of inertia")?;
+        }
+        ensure_initialized()?;
+        let mut m = Self::zero();
+        // SAFETY: `m` is a valid dMass; arguments are finite, mass and moments > 0.
+        unsafe {
+            sys::dMassSetParameters(
+                &mut m, mass, 0.0, 0.0, 0.0, inertia[0], inertia[1], inertia[2], 0.0, 0.0, 0.0,
+            )
+        };
+        Self::checked(m)
+    }
+
     /// Whether ODE accepts these parameters (`dMassCheck`: mass > 0, inertia positive definite).
     pub fn is_valid(&self) -> bool {
         if !(self.0.mass.is_finite() && self.0.mass > 0.0) {
@@ -885,6 +905,27 @@ impl World {
         let body = self.opt_body_raw(b);
         // SAFETY: live placeable geom and live (or null) body of this world.
         unsafe { sys::dGeomSetBody(raw, body) };
+        Ok(())
+    }
+
+    /// Place a geom attached to a body at `offset` from the body origin (body frame), e.g. a
+    /// collision box centred on a link whose centre of mass is not its middle
+    /// (`dGeomSetOffsetPosition`). Refused for a geom that follows no body.
+    pub fn geom_set_offset_position(
+        &mut self,
+        g: GeomId,
+        offset: [f64; 3],
+    ) -> Result<(), OdeError> {
+        finite3(offset, "geom offset");
+        let (raw, _) = self.geom_slot(g);
+        // SAFETY: live geom.
+        if unsafe { sys::dGeomGetBody(raw) }.is_null() {
+            return Err(invalid(
+                "only a geom attached to a body can be offset from it",
+            ));
+        }
+        // SAFETY: live geom attached to a body (ODE's precondition), finite offset.
+        unsafe { sys::dGeomSetOffsetPosition(raw, offset[0], offset[1], offset[2]) };
         Ok(())
     }
 

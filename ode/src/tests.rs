@@ -45,6 +45,45 @@ fn mass_validation() {
 }
 
 #[test]
+fn principal_mass_keeps_the_given_inertia() {
+    let m = Mass::principal(3.0, [0.2, 0.25, 0.01]).unwrap();
+    assert_eq!(m.mass(), 3.0);
+    assert_eq!(m.center(), [0.0; 3]);
+    let i = m.inertia();
+    assert_eq!([i[0][0], i[1][1], i[2][2]], [0.2, 0.25, 0.01]);
+    assert_eq!([i[0][1], i[0][2], i[1][2]], [0.0; 3]);
+    assert!(Mass::principal(0.0, [1.0; 3]).is_err());
+    assert!(Mass::principal(1.0, [1.0, f64::NAN, 1.0]).is_err());
+    assert!(Mass::principal(1.0, [1.0, 0.0, 1.0]).is_err());
+    let mut w = World::new().unwrap();
+    let b = w.create_body().unwrap();
+    w.body_set_mass(b, &m).unwrap();
+    assert_eq!(w.body_mass(b).inertia()[1][1], 0.25);
+}
+
+#[test]
+fn geom_offset_moves_the_collision_shape() {
+    let mut w = World::new().unwrap();
+    w.create_plane([0.0, 0.0, 1.0], 0.0).unwrap();
+    let b = w.create_body().unwrap();
+    w.body_set_position(b, [0.0, 0.0, 1.0]);
+    let g = w.create_box([0.2, 0.2, 0.2]).unwrap();
+    assert!(
+        w.geom_set_offset_position(g, [0.0; 3]).is_err(),
+        "no body yet"
+    );
+    w.geom_set_body(g, Some(b)).unwrap();
+    assert_eq!(w.collide(4, |_| Some(Surface::default())).contacts, 0);
+    w.clear_contacts();
+    // Offset 0.95 down: the box's bottom face is 0.05 below the plane.
+    w.geom_set_offset_position(g, [0.0, 0.0, -0.95]).unwrap();
+    let stats = w.collide(4, |_| Some(Surface::default()));
+    w.clear_contacts();
+    assert!(stats.contacts > 0);
+    assert!((stats.max_depth - 0.05).abs() < 1e-9, "{stats:?}");
+}
+
+#[test]
 fn free_body_falls() {
     let mut w = World::new().unwrap();
     w.set_gravity([0.0, 0.0, -10.0]);
