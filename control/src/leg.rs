@@ -526,10 +526,9 @@ mod tests {
     fn geometry_serde_defaults_and_rejects_unknown_fields() {
         let geo: LegGeometry = serde_json::from_str("{}").unwrap();
         assert_eq!(geo, LegGeometry::default());
-        let geo: LegGeometry = serde_json::from_str(
-            r#"{"upper": {"length_m": 1.0, "mass_kg": 2.0, "width_m": 0.1}}"#,
-        )
-        .unwrap();
+        let geo: LegGeometry =
+            serde_json::from_str(r#"{"upper": {"length_m": 1.0, "mass_kg": 2.0, "width_m": 0.1}}"#)
+                .unwrap();
         assert_eq!(geo.upper.com_m(), 0.5);
         assert!(serde_json::from_str::<LegGeometry>(r#"{"foot": {}}"#).is_err());
     }

@@ -283,16 +283,16 @@ impl ScenarioConfig {
 }
 
 /// Path-tracking validator.
-struct V {
+pub(crate) struct V {
     path: Vec<&'static str>,
 }
 
 impl V {
-    fn new(root: &'static str) -> V {
+    pub(crate) fn new(root: &'static str) -> V {
         V { path: vec![root] }
     }
 
-    fn err(&self, field: &str, reason: impl Into<String>) -> SimError {
+    pub(crate) fn err(&self, field: &str, reason: impl Into<String>) -> SimError {
         let mut p = self.path.join(".");
         if !field.is_empty() {
             p.push('.');
@@ -304,7 +304,7 @@ impl V {
         }
     }
 
-    fn finite(&self, field: &str, v: f64) -> Result<(), SimError> {
+    pub(crate) fn finite(&self, field: &str, v: f64) -> Result<(), SimError> {
         if v.is_finite() {
             Ok(())
         } else {
@@ -312,7 +312,7 @@ impl V {
         }
     }
 
-    fn range(&self, field: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
+    pub(crate) fn range(&self, field: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
         self.finite(field, v)?;
         if (lo..=hi).contains(&v) {
             Ok(())
@@ -321,7 +321,7 @@ impl V {
         }
     }
 
-    fn positive(&self, field: &str, v: f64, max: f64) -> Result<(), SimError> {
+    pub(crate) fn positive(&self, field: &str, v: f64, max: f64) -> Result<(), SimError> {
         self.finite(field, v)?;
         if v > 0.0 && v <= max {
             Ok(())
@@ -343,9 +343,9 @@ impl V {
 }
 
 const MAX_MASS_KG: f64 = 1e6;
-const MAX_LENGTH_M: f64 = 1e3;
-const MAX_ANGLE_RAD: f64 = 1e3;
-const MAX_RATE_RAD_S: f64 = 1e4;
+pub(crate) const MAX_LENGTH_M: f64 = 1e3;
+pub(crate) const MAX_ANGLE_RAD: f64 = 1e3;
+pub(crate) const MAX_RATE_RAD_S: f64 = 1e4;
 
 fn validate_spring(
     v: &mut V,
@@ -364,7 +364,7 @@ fn validate_spring(
     })
 }
 
-fn validate_common(v: &mut V, c: &CommonConfig) -> Result<(), SimError> {
+pub(crate) fn validate_common(v: &mut V, c: &CommonConfig) -> Result<(), SimError> {
     v.nested("common", |v| {
         v.positive("control_period_s", c.control_period_s, 10.0)?;
         if c.substeps == 0 || c.substeps > 100_000 {

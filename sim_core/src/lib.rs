@@ -10,6 +10,9 @@
 //! [`scenario`] holds [`Scenario`], which owns an [`ode::World`] and advances it by
 //! `substeps` ODE steps per [`Scenario::tick`].
 //!
+//! [`leg`] holds [`Leg`], a two-joint scenario (a double inverted pendulum: `ankle` and `hip`)
+//! with the same tick sequence, built from the geometry that [`control::leg`] linearises.
+//!
 //! Sign convention: θ = `atan2(dx, dz)` of the sphere centre relative to the anchor (ankle) or
 //! the hinge angle of the leg relative to the main body (falling body); θ is unwrapped
 //! (continuous across ±π). A positive torque about +y increases θ.
@@ -17,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod leg;
 pub mod scenario;
 
 pub use config::{
@@ -26,6 +30,7 @@ pub use config::{
 /// The ideal linear model of a scenario ([`Scenario::plant`]) and the scenario names: the
 /// control crate's types, so that a controller is designed for exactly what the sim reports.
 pub use control::{Plant, ScenarioKind};
+pub use leg::{Leg, LegConfig, LegTickInput, LegTickOutput};
 pub use scenario::{
     Actuation, BodyPose, Scenario, TickInput, TickOutput, MAX_ABS_TORQUE_NM, MAX_ABS_VELOCITY_RAD_S,
 };
@@ -51,6 +56,9 @@ pub enum SimError {
         /// What is wrong with it.
         reason: String,
     },
+    /// The leg's geometry is refused (the error names the link field).
+    #[error(transparent)]
+    LegGeometry(#[from] control::leg::LegGeometryError),
     /// ODE itself failed (allocation / step failure).
     #[error("ODE error: {0}")]
     Ode(String),

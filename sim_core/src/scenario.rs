@@ -143,12 +143,12 @@ pub struct Scenario {
 
 const AXIS_Y: [f64; 3] = [0.0, 1.0, 0.0];
 
-fn rot_y(a: f64) -> [[f64; 3]; 3] {
+pub(crate) fn rot_y(a: f64) -> [[f64; 3]; 3] {
     let (s, c) = a.sin_cos();
     [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
@@ -156,23 +156,23 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
-fn scale(a: [f64; 3], k: f64) -> [f64; 3] {
+pub(crate) fn scale(a: [f64; 3], k: f64) -> [f64; 3] {
     [a[0] * k, a[1] * k, a[2] * k]
 }
 
-fn mat_vec(m: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+pub(crate) fn mat_vec(m: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
     [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
 }
 
@@ -198,11 +198,11 @@ fn wrap_pi(a: f64) -> f64 {
 
 /// Continue `prev` by the wrapped difference to `raw` (valid while one ODE step moves the
 /// angle by less than π).
-fn unwrap(prev: f64, raw: f64) -> f64 {
+pub(crate) fn unwrap(prev: f64, raw: f64) -> f64 {
     prev + wrap_pi(raw - prev)
 }
 
-fn check_input(input: &TickInput) -> Result<(), SimError> {
+pub(crate) fn check_input(input: &TickInput) -> Result<(), SimError> {
     let torque = |field: &'static str, v: f64| {
         if !v.is_finite() {
             Err(SimError::InvalidInput {
