@@ -118,9 +118,31 @@ fn relative_rms(ode: &[[f64; 2]], model: &[[f64; 2]]) -> [f64; 2] {
 
 /// One tick of input `first` then `ticks − 1` ticks of nothing, in ODE and in the linear model
 /// (RK4 at 0.1 ms, and semi-implicit Euler at ODE's step); returns the angle errors.
-fn against_linear_model(first: LegTickInput, ticks: usize) -> ([f64; 2], [f64; 2], f64) {
-    let mut sim = leg(fine);
-    let lin = sim.linearisation();
+fn against_linear_model(
+    cfg: impl Fn(&mut LegConfig),
+    first: LegTickInput,
+    ticks: usize,
+) -> ([f64; 2], [f64; 2], f64) {
+    against_model(&cfg, &cfg, first, ticks)
+}
+
+/// As [`against_linear_model`], with the sim built from `sim_cfg` and the model from
+/// `model_cfg` (both on top of [`fine`]).
+fn against_model(
+    sim_cfg: impl FnOnce(&mut LegConfig),
+    model_cfg: impl FnOnce(&mut LegConfig),
+    first: LegTickInput,
+    ticks: usize,
+) -> ([f64; 2], [f64; 2], f64) {
+    let mut sim = leg(|c| {
+        fine(c);
+        sim_cfg(c);
+    });
+    let lin = leg(|c| {
+        fine(c);
+        model_cfg(c);
+    })
+    .linearisation();
     let period = sim.config().common.control_period_s;
     let substeps = sim.config().common.substeps as usize;
     let h = sim.ode_step_s();
@@ -179,7 +201,7 @@ fn small_responses_match_the_linear_model() {
         ("hip torque", torques([0.0, -0.5])),
     ];
     for (name, input) in cases {
-        let (vs_rk4, vs_euler, peak) = against_linear_model(input, 30);
+        let (vs_rk4, vs_euler, peak) = against_linear_model(|_| {}, input, 30);
         eprintln!(
             "{name}: peak {peak:.4} rad; RMS/peak vs RK4 [{:.3e}, {:.3e}], vs semi-implicit \
              Euler at h [{:.3e}, {:.3e}]",
@@ -201,6 +223,47 @@ fn small_responses_match_the_linear_model() {
             );
         }
     }
+}
+
+/// A non-uniform leg (centres of mass off the middle, inertias given): the ODE bodies put the
+/// mass where the geometry says, so the response still follows the model built from it.
+#[test]
+fn non_uniform_links_match_their_linear_model() {
+    let offset = |c: &mut LegConfig| {
+        c.geometry.lower.com_m = Some(0.15);
+        c.geometry.lower.inertia_kgm2 = Some(0.03);
+        c.geometry.upper.length_m = 0.8;
+        c.geometry.upper.com_m = Some(0.6);
+        c.geometry.upper.inertia_kgm2 = Some(0.5);
+    };
+    let input = LegTickInput {
+        impulse_torque_nm: [0.0, 0.3, 0.0],
+        ..LegTickInput::default()
+    };
+    let (vs_rk4, vs_euler, peak) = against_linear_model(offset, input, 30);
+    eprintln!(
+        "non-uniform leg, impulse on upper: peak {peak:.4} rad; RMS/peak vs RK4 [{:.3e}, {:.3e}], \
+         vs semi-implicit Euler [{:.3e}, {:.3e}]",
+        vs_rk4[0], vs_rk4[1], vs_euler[0], vs_euler[1]
+    );
+    assert!(peak > 0.005 && peak < 0.1, "small but visible, got {peak}");
+    for j in 0..2 {
+        assert!(vs_rk4[j] < 0.01, "joint {j} vs RK4 {}", vs_rk4[j]);
+        assert!(vs_euler[j] < 1e-3, "joint {j} vs Euler {}", vs_euler[j]);
+    }
+    // Against the model of the same leg with its centres of mass in the middle, the same
+    // run is far off: the comparison sees where ODE put the mass.
+    let middle = |c: &mut LegConfig| {
+        offset(c);
+        c.geometry.lower.com_m = None;
+        c.geometry.upper.com_m = None;
+    };
+    let (_, wrong, _) = against_model(offset, middle, input, 30);
+    eprintln!(
+        "  vs the centred-mass model: [{:.3e}, {:.3e}]",
+        wrong[0], wrong[1]
+    );
+    assert!(wrong[0] > 0.05 && wrong[1] > 0.05, "{wrong:?}");
 }
 
 #[test]
