@@ -72,6 +72,30 @@ pub enum ParamsTextError {
     Shape(String),
 }
 
+/// A node's refused start-up configuration: the params file, one value
+/// against its parameter's rule, or the node's own model (`E`: the control
+/// law, the scenario) refusing the whole. Every node resolves its flags and
+/// params file into this one error, so each message names its item the same way.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError<E: std::error::Error + 'static> {
+    /// The params file could not be read or parsed.
+    #[error(transparent)]
+    ParamsFile(#[from] ParamsFileError),
+    /// A value broke its parameter's rule.
+    #[error(transparent)]
+    Param(#[from] crate::param_table::ParamError),
+    /// The node's model refused the configuration as a whole.
+    #[error(transparent)]
+    Model(E),
+}
+
+impl<E: std::error::Error + 'static> ConfigError<E> {
+    /// The value of parameter `name` is refused for `reason`.
+    pub fn param(name: &str, reason: impl Into<String>) -> Self {
+        Self::Param(crate::param_table::ParamError::new(name, reason))
+    }
+}
+
 /// Read the parameters for `node` from a ROS 2 YAML file.
 pub fn read_params_file(path: &Path, node: &str) -> Result<ParamMap, ParamsFileError> {
     let io = |source| ParamsFileError::Io {

@@ -9,7 +9,6 @@ use clap::Parser;
 use control::law::{build, ControlError, Law, LawParams};
 use control::model::Plant;
 use msgs::param_table::{Choice, ParamError, ParamSpec};
-use msgs::params::ParamsFileError;
 use msgs::scenario::ScenarioKind;
 use ros2_client::ParameterValue;
 
@@ -86,22 +85,12 @@ pub struct Cli {
     pub params_file: Option<PathBuf>,
 }
 
-/// A bad configuration item, named.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The params file could not be read or parsed.
-    #[error(transparent)]
-    ParamsFile(#[from] ParamsFileError),
-    /// A value broke its parameter's rule.
-    #[error(transparent)]
-    Param(#[from] ParamError),
-    /// The law refused its parameters.
-    #[error(transparent)]
-    Law(#[from] ControlError),
-}
+/// A bad configuration item, named; the model is the law, which may refuse
+/// its parameters as a whole.
+pub type ConfigError = msgs::params::ConfigError<ControlError>;
 
 fn err(name: &str, m: impl Into<String>) -> ConfigError {
-    ConfigError::Param(ParamError::new(name, m))
+    ConfigError::param(name, m)
 }
 
 /// The resolved configuration of one controller.
@@ -185,7 +174,7 @@ pub fn apply_parameter(
 ) -> Result<LawParams, ConfigError> {
     TABLE.check_runtime(name, value)?;
     let p = set_field(law, params, name, value)?;
-    build(law, &p)?;
+    build(law, &p).map_err(ConfigError::Model)?;
     Ok(p)
 }
 
@@ -433,7 +422,7 @@ impl ControllerConfig {
             }
         }
         params.allow_unstable = cli.allow_unstable;
-        let built = build(law, &params)?;
+        let built = build(law, &params).map_err(ConfigError::Model)?;
         // An lqr's k is derived (dlqr); a dumped one must be the same gain.
         if let (Law::Lqr, Some(ParameterValue::DoubleArray(k))) = (law, &file_k) {
             let derived = built.gain().unwrap_or(params.k);

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use clap::Parser;
 use msgs::param_table::{choice_parser, Choice, ParamError, ParamSpec};
-use msgs::params::{ParamMap, ParamsFileError};
+use msgs::params::ParamMap;
 use ros2_client::ParameterValue;
 use sim_core::{AnkleConfig, AnkleJoint, FallingBodyConfig, ScenarioConfig, Stepper};
 
@@ -135,22 +135,21 @@ pub struct Cli {
     pub ground: Option<bool>,
 }
 
-/// One bad configuration item; every variant names the parameter or file.
+/// One bad configuration item; every variant names the parameter or file,
+/// and the model is the scenario.
+pub type ConfigError = msgs::params::ConfigError<ScenarioRefused>;
+
+/// The scenario refused its configuration.
 #[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The params file could not be read or parsed.
-    #[error(transparent)]
-    ParamsFile(#[from] ParamsFileError),
-    /// A value broke its parameter's rule.
-    #[error(transparent)]
-    Param(#[from] ParamError),
-    /// The scenario refused its configuration.
-    #[error("scenario: {0}")]
-    Scenario(#[from] sim_core::SimError),
+#[error("scenario: {0}")]
+pub struct ScenarioRefused(#[from] pub sim_core::SimError);
+
+fn refused(e: sim_core::SimError) -> ConfigError {
+    ConfigError::Model(e.into())
 }
 
 fn bad(name: &str, msg: impl Into<String>) -> ConfigError {
-    ConfigError::Param(ParamError::new(name, msg))
+    ConfigError::param(name, msg)
 }
 
 /// The resolved configuration of one sim run.
@@ -417,7 +416,7 @@ fn check_derived(
         }
     }
     if let Some(b) = src.f64("plant_b")? {
-        let built = sim_core::Scenario::new(scenario)?;
+        let built = sim_core::Scenario::new(scenario).map_err(refused)?;
         let sim_core::Plant::FallingBody { b: derived } = built.plant() else {
             unreachable!("plant_b is refused for the ankle before this check")
         };
@@ -568,7 +567,7 @@ impl SimConfig {
             }
         }
         // Validate the scenario now (Scenario::new checks every field again).
-        sim_core::Scenario::new(&scenario)?;
+        sim_core::Scenario::new(&scenario).map_err(refused)?;
         check_derived(&src, scenario_kind, &scenario)?;
 
         Ok(SimConfig {
