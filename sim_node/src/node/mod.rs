@@ -173,13 +173,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         &cfg,
         scenario.plant(),
     );
-    let v_shared = Arc::clone(&shared);
-    let a_shared = Arc::clone(&shared);
-    let opts = opts
-        .parameter_validator(Box::new(move |n, v| {
-            params::validate_param(&v_shared, n, v)
-        }))
-        .parameter_set_action(Box::new(move |n, v| params::apply_param(&a_shared, n, v)));
+    let opts = params::handle_sets(opts, &shared);
     let mut node = ctx
         .new_node(
             NodeName::new("/", &cfg.node_name).with_context(|| {

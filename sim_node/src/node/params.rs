@@ -4,6 +4,7 @@
 //! next tick boundary).
 
 use std::sync::atomic::Ordering;
+use std::sync::Arc;
 
 use msgs::param_table::Choice;
 use ros2_client::{NodeOptions, ParameterValue};
@@ -25,17 +26,28 @@ pub(super) fn declare(
     opts
 }
 
-/// The parameter validator: runs on the spinner thread for every set request
-/// (and once per declared value at start-up, before `started`, when the
-/// values come from the already validated configuration).
-pub(super) fn validate_param(
-    shared: &Shared,
-    name: &str,
-    value: &ParameterValue,
-) -> Result<(), String> {
-    if !shared.started.load(Ordering::Acquire) {
-        return Ok(());
-    }
+/// Install the parameter validator and set action. Both run on the spinner
+/// thread for every set request, and once per declared value at start-up;
+/// before `started` the values come from the already validated
+/// configuration, so they pass as they are.
+pub(super) fn handle_sets(opts: NodeOptions, shared: &Arc<Shared>) -> NodeOptions {
+    type Handler = fn(&Shared, &str, &ParameterValue) -> Result<(), String>;
+    let once_started = |handler: Handler| {
+        let shared = Arc::clone(shared);
+        Box::new(move |name: &str, value: &ParameterValue| {
+            if shared.started.load(Ordering::Acquire) {
+                handler(&shared, name, value)
+            } else {
+                Ok(())
+            }
+        })
+    };
+    opts.parameter_validator(once_started(validate_param))
+        .parameter_set_action(once_started(apply_param))
+}
+
+/// The parameter validator: the table's rule, then the switch gate's.
+fn validate_param(shared: &Shared, name: &str, value: &ParameterValue) -> Result<(), String> {
     let spec = TABLE
         .check_runtime(name, value)
         .map_err(|e| e.to_string())?;
@@ -71,14 +83,7 @@ pub(super) fn set_watchdog(w: &mut WatchdogParams, name: &str, value: &Parameter
 }
 
 /// The parameter set action: apply as the table says.
-pub(super) fn apply_param(
-    shared: &Shared,
-    name: &str,
-    value: &ParameterValue,
-) -> Result<(), String> {
-    if !shared.started.load(Ordering::Acquire) {
-        return Ok(());
-    }
+fn apply_param(shared: &Shared, name: &str, value: &ParameterValue) -> Result<(), String> {
     let Some(spec) = TABLE.get(name) else {
         return Ok(());
     };
