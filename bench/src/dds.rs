@@ -106,6 +106,23 @@ impl Env {
         ]
     }
 
+    /// Start `sim_node` on `domain` with `args` (see [`sim_args`]), its log in `dir`.
+    pub(crate) fn start_sim(
+        &self,
+        domain: u16,
+        dir: &Path,
+        args: &[String],
+    ) -> anyhow::Result<Child> {
+        Child::spawn(
+            "sim",
+            &self.bin_dir.join("sim_node"),
+            args,
+            &self.child_env(domain),
+            dir,
+            self.sched,
+        )
+    }
+
     pub(crate) fn start_controller(
         &self,
         ctrl: Ctrl,
@@ -154,6 +171,23 @@ impl Env {
             }
         }
     }
+}
+
+/// The flags of a measured `sim_node` run: `mode` at `rate_hz`, stopping after `duration_s` of
+/// sim time, with `active` in charge from the start.
+pub(crate) fn sim_args(mode: &str, rate_hz: f64, duration_s: f64, active: Ctrl) -> Vec<String> {
+    [
+        "--mode",
+        mode,
+        "--rate-hz",
+        &rate_hz.to_string(),
+        "--duration",
+        &duration_s.to_string(),
+        "--active",
+        active.name(),
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 /// The result of one real-time segment.
@@ -216,32 +250,12 @@ pub fn run_segment(
     let mut ctl = env.start_controller(ctrl, domain, rate_hz, &dir)?;
     let csv = dir.join("latency.csv");
     let duration = warmup_s + measure_s;
-    let args: Vec<String> = [
-        "--mode",
-        "realtime",
-        "--rate-hz",
-        &rate_hz.to_string(),
-        "--duration",
-        &duration.to_string(),
-        "--active",
-        ctrl.name(),
-        "--latency-log",
-        &csv.display().to_string(),
-    ]
-    .map(String::from)
-    .to_vec();
-    let mut args = args;
+    let mut args = sim_args("realtime", rate_hz, duration, ctrl);
+    args.extend(["--latency-log".to_owned(), csv.display().to_string()]);
     if let Some(ns) = env.sched.timer_slack_ns {
         args.extend(["--timer-slack-ns".to_owned(), ns.to_string()]);
     }
-    let mut sim = Child::spawn(
-        "sim",
-        &env.bin_dir.join("sim_node"),
-        &args,
-        &env.child_env(domain),
-        &dir,
-        env.sched,
-    )?;
+    let mut sim = env.start_sim(domain, &dir, &args)?;
     let (sim_pid, ctl_pid) = (sim.pid(), ctl.pid());
     let started = Instant::now();
     let limit = Duration::from_secs_f64(duration * 1.5 + 20.0);
@@ -362,26 +376,8 @@ pub fn run_lockstep(
     let ctl = env.start_controller(ctrl, domain, rate_hz, &dir)?;
     // Bounded even if the stop signal were lost: at most 100k ticks per wall second asked.
     let max_sim_s = seconds * 100_000.0 / rate_hz;
-    let args: Vec<String> = [
-        "--mode",
-        "lockstep",
-        "--rate-hz",
-        &rate_hz.to_string(),
-        "--duration",
-        &max_sim_s.to_string(),
-        "--active",
-        ctrl.name(),
-    ]
-    .map(String::from)
-    .to_vec();
-    let mut sim = Child::spawn(
-        "sim",
-        &env.bin_dir.join("sim_node"),
-        &args,
-        &env.child_env(domain),
-        &dir,
-        env.sched,
-    )?;
+    let args = sim_args("lockstep", rate_hz, max_sim_s, ctrl);
+    let mut sim = env.start_sim(domain, &dir, &args)?;
     sim.wait_for_line("matched both ways", Duration::from_secs(30))?;
     let end = Instant::now() + Duration::from_secs_f64(seconds);
     while Instant::now() < end && sim.alive() {

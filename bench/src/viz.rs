@@ -17,7 +17,7 @@ use serde::Serialize;
 use tungstenite::client::IntoClientRequest as _;
 use tungstenite::Message;
 
-use crate::dds::{Ctrl, Env};
+use crate::dds::{sim_args, Ctrl, Env};
 use crate::procs::{check_interrupted, Child};
 use crate::stats::{self, Latency};
 
@@ -105,26 +105,8 @@ pub fn run_viz(
     // viz reads the sim's parameters at start; the sim runs long enough for viz to come up,
     // the warm-up and the window, and is stopped once the window is over.
     let sim_s = warmup_s + measure_s + 30.0;
-    let args: Vec<String> = [
-        "--mode",
-        "realtime",
-        "--rate-hz",
-        &rate_hz.to_string(),
-        "--duration",
-        &sim_s.to_string(),
-        "--active",
-        Ctrl::Rust.name(),
-    ]
-    .map(String::from)
-    .to_vec();
-    let mut sim = Child::spawn(
-        "sim",
-        &env.bin_dir.join("sim_node"),
-        &args,
-        &child_env,
-        &dir,
-        env.sched,
-    )?;
+    let args = sim_args("realtime", rate_hz, sim_s, Ctrl::Rust);
+    let mut sim = env.start_sim(domain, &dir, &args)?;
     let viz_args = ["--port", "0", "--http-port", "0"].map(String::from);
     let mut viz = Child::spawn("viz", &viz_bin, &viz_args, &child_env, &dir, env.sched)?;
     viz.wait_for_line("VIZ ws://", Duration::from_secs(30))?;
