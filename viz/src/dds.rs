@@ -186,29 +186,32 @@ impl Dds {
             topics::IMPULSE,
             node.create_publisher::<WrenchStamped>(&t, Some(qos::impulse())),
         )?;
-        let service = |suffix: &str| format!("/{sim_node}/{suffix}");
-        let get_name = service("get_parameters");
-        let get_params = create(
-            &get_name,
-            node.create_client(
-                ServiceMapping::Enhanced,
-                &create(&get_name, Name::parse(&get_name))?,
-                &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-                qos::service(),
-                qos::service(),
-            ),
-        )?;
-        let set_name = service("set_parameters");
-        let set_params = create(
-            &set_name,
-            node.create_client(
-                ServiceMapping::Enhanced,
-                &create(&set_name, Name::parse(&set_name))?,
-                &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-                qos::service(),
-                qos::service(),
-            ),
-        )?;
+        // The sim's parameter service `/{sim_node}/{suffix}` of rcl_interfaces type `ty`.
+        fn client<Req, Resp>(
+            node: &mut Node,
+            sim_node: &str,
+            suffix: &str,
+            ty: &str,
+        ) -> Result<Client<Req, Resp>, SetupError>
+        where
+            Req: ros2_client::Message + Clone + 'static,
+            Resp: ros2_client::Message + 'static,
+        {
+            let name = format!("/{sim_node}/{suffix}");
+            let parsed = create(&name, Name::parse(&name))?;
+            create(
+                &name,
+                node.create_client(
+                    ServiceMapping::Enhanced,
+                    &parsed,
+                    &ServiceTypeName::new("rcl_interfaces", ty),
+                    qos::service(),
+                    qos::service(),
+                ),
+            )
+        }
+        let get_params = client(&mut node, sim_node, "get_parameters", "GetParameters")?;
+        let set_params = client(&mut node, sim_node, "set_parameters", "SetParameters")?;
         msgs::context::spawn_spinner(&mut node)?;
         Ok(Dds {
             states,
