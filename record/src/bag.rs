@@ -9,10 +9,7 @@ use std::{
 
 use ros2_client::QosProfile;
 
-use crate::metadata::{
-    offered_qos_yaml, BagInfo, FileInfo, Nanoseconds, QosYaml, SinceEpoch, TopicMetadata,
-    TopicWithCount, VERSION,
-};
+use crate::metadata::{offered_qos_yaml, BagInfo, QosYaml, TopicWithCount};
 
 /// Default MCAP chunk size: small, so little is lost if the recorder is killed.
 pub const DEFAULT_CHUNK_SIZE: u64 = 64 * 1024;
@@ -238,46 +235,19 @@ impl BagWriter {
     pub fn info(&self) -> BagInfo {
         let start = self.first_ns.unwrap_or(0);
         let duration = self.first_ns.map_or(0, |f| self.last_ns - f);
-        BagInfo {
-            version: VERSION,
-            storage_identifier: "mcap".into(),
-            duration: Nanoseconds {
-                nanoseconds: duration,
-            },
-            starting_time: SinceEpoch {
-                nanoseconds_since_epoch: start,
-            },
-            message_count: self.total,
-            topics_with_message_count: self
-                .topics
-                .iter()
-                .map(|t| TopicWithCount {
-                    topic_metadata: TopicMetadata {
-                        name: t.spec.name.clone(),
-                        type_name: t.spec.type_name.clone(),
-                        serialization_format: "cdr".into(),
-                        offered_qos_profiles: t.offered.clone(),
-                        type_description_hash: String::new(),
-                    },
-                    message_count: t.count,
-                })
-                .collect(),
-            compression_format: String::new(),
-            compression_mode: String::new(),
-            relative_file_paths: vec![self.file_name.clone()],
-            files: vec![FileInfo {
-                path: self.file_name.clone(),
-                starting_time: SinceEpoch {
-                    nanoseconds_since_epoch: start,
-                },
-                duration: Nanoseconds {
-                    nanoseconds: duration,
-                },
-                message_count: self.total,
-            }],
-            custom_data: None,
-            ros_distro: ROS_DISTRO.into(),
-        }
+        let topics = self
+            .topics
+            .iter()
+            .map(|t| {
+                TopicWithCount::cdr(
+                    t.spec.name.clone(),
+                    t.spec.type_name.clone(),
+                    t.offered.clone(),
+                    t.count,
+                )
+            })
+            .collect();
+        BagInfo::single_mcap(self.file_name.clone(), start, duration, self.total, topics)
     }
 
     fn write_metadata_yaml(&self) -> Result<(), BagError> {
@@ -289,20 +259,30 @@ impl BagWriter {
     pub fn finish(mut self) -> Result<BagInfo, BagError> {
         let info = self.info();
         let mut writer = self.writer.take().expect("writer present until finish");
-        let mut meta = BTreeMap::new();
-        meta.insert("serialized_metadata".to_string(), info.to_yaml()?);
-        meta.insert("ROS_DISTRO".to_string(), ROS_DISTRO.to_string());
-        writer.write_metadata(&mcap::records::Metadata {
-            name: "rosbag2".into(),
-            metadata: meta,
-        })?;
-        writer.finish()?;
+        finish_mcap(&mut writer, &info)?;
         let mut inner = writer.into_inner();
         std::io::Write::flush(&mut inner).map_err(io("flush mcap"))?;
         inner.get_ref().sync_all().map_err(io("sync mcap"))?;
         write_metadata_yaml(&self.dir, &info)?;
         Ok(info)
     }
+}
+
+/// End an MCAP file of a bag: the rosbag2 metadata record (`info` as YAML, the distribution),
+/// then the summary, index and footer.
+pub(crate) fn finish_mcap<W: std::io::Write + std::io::Seek>(
+    writer: &mut mcap::Writer<W>,
+    info: &BagInfo,
+) -> Result<(), BagError> {
+    let mut meta = BTreeMap::new();
+    meta.insert("serialized_metadata".to_string(), info.to_yaml()?);
+    meta.insert("ROS_DISTRO".to_string(), ROS_DISTRO.to_string());
+    writer.write_metadata(&mcap::records::Metadata {
+        name: "rosbag2".into(),
+        metadata: meta,
+    })?;
+    writer.finish()?;
+    Ok(())
 }
 
 /// Atomically (write + rename) replace `dir/metadata.yaml`.

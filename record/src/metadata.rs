@@ -189,7 +189,62 @@ pub struct MetadataFile {
     pub rosbag2_bagfile_information: BagInfo,
 }
 
+impl TopicWithCount {
+    /// CDR topic `name` of ROS type `type_name`, offered with `offered`, with `count` messages
+    /// (no type hash: this recorder does not compute one).
+    pub fn cdr(name: String, type_name: String, offered: Vec<QosYaml>, count: u64) -> Self {
+        TopicWithCount {
+            topic_metadata: TopicMetadata {
+                name,
+                type_name,
+                serialization_format: "cdr".into(),
+                offered_qos_profiles: offered,
+                type_description_hash: String::new(),
+            },
+            message_count: count,
+        }
+    }
+}
+
 impl BagInfo {
+    /// The metadata of a bag of one uncompressed MCAP file `file_name`: `total` messages of
+    /// `topics`, the first at `start_ns` since the epoch, the last `duration_ns` later.
+    pub fn single_mcap(
+        file_name: String,
+        start_ns: u64,
+        duration_ns: u64,
+        total: u64,
+        topics: Vec<TopicWithCount>,
+    ) -> Self {
+        BagInfo {
+            version: VERSION,
+            storage_identifier: "mcap".into(),
+            duration: Nanoseconds {
+                nanoseconds: duration_ns,
+            },
+            starting_time: SinceEpoch {
+                nanoseconds_since_epoch: start_ns,
+            },
+            message_count: total,
+            topics_with_message_count: topics,
+            compression_format: String::new(),
+            compression_mode: String::new(),
+            relative_file_paths: vec![file_name.clone()],
+            files: vec![FileInfo {
+                path: file_name,
+                starting_time: SinceEpoch {
+                    nanoseconds_since_epoch: start_ns,
+                },
+                duration: Nanoseconds {
+                    nanoseconds: duration_ns,
+                },
+                message_count: total,
+            }],
+            custom_data: None,
+            ros_distro: crate::bag::ROS_DISTRO.into(),
+        }
+    }
+
     /// YAML of this struct alone (stored in the MCAP `rosbag2` metadata record).
     pub fn to_yaml(&self) -> Result<String, serde_yaml_ng::Error> {
         serde_yaml_ng::to_string(self)

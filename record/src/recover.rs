@@ -17,10 +17,8 @@ use std::{
 use mcap::sans_io::LinearReaderOptions;
 
 use crate::{
-    bag::{write_metadata_yaml, BagError, ROS_DISTRO},
-    metadata::{
-        BagInfo, FileInfo, Nanoseconds, QosYaml, SinceEpoch, TopicMetadata, TopicWithCount, VERSION,
-    },
+    bag::{finish_mcap, write_metadata_yaml, BagError},
+    metadata::{BagInfo, QosYaml, TopicWithCount},
 };
 
 /// What [`recover`] did.
@@ -117,56 +115,20 @@ pub fn recover(dir: &Path) -> Result<Recovered, BagError> {
     } else {
         (first, last - first)
     };
-    let info = BagInfo {
-        version: VERSION,
-        storage_identifier: "mcap".into(),
-        duration: Nanoseconds {
-            nanoseconds: duration,
-        },
-        starting_time: SinceEpoch {
-            nanoseconds_since_epoch: start,
-        },
-        message_count: total,
-        topics_with_message_count: order
-            .iter()
-            .filter_map(|name| {
-                let t = topics.get(name)?;
-                Some(TopicWithCount {
-                    topic_metadata: TopicMetadata {
-                        name: name.clone(),
-                        type_name: t.type_name.clone(),
-                        serialization_format: "cdr".into(),
-                        offered_qos_profiles: t.offered.clone(),
-                        type_description_hash: String::new(),
-                    },
-                    message_count: t.count,
-                })
-            })
-            .collect(),
-        compression_format: String::new(),
-        compression_mode: String::new(),
-        relative_file_paths: vec![file_name.clone()],
-        files: vec![FileInfo {
-            path: file_name,
-            starting_time: SinceEpoch {
-                nanoseconds_since_epoch: start,
-            },
-            duration: Nanoseconds {
-                nanoseconds: duration,
-            },
-            message_count: total,
-        }],
-        custom_data: None,
-        ros_distro: ROS_DISTRO.into(),
-    };
-    let mut meta = BTreeMap::new();
-    meta.insert("serialized_metadata".to_string(), info.to_yaml()?);
-    meta.insert("ROS_DISTRO".to_string(), ROS_DISTRO.to_string());
-    writer.write_metadata(&mcap::records::Metadata {
-        name: "rosbag2".into(),
-        metadata: meta,
-    })?;
-    writer.finish()?;
+    let with_counts = order
+        .iter()
+        .filter_map(|name| {
+            let t = topics.get(name)?;
+            Some(TopicWithCount::cdr(
+                name.clone(),
+                t.type_name.clone(),
+                t.offered.clone(),
+                t.count,
+            ))
+        })
+        .collect();
+    let info = BagInfo::single_mcap(file_name, start, duration, total, with_counts);
+    finish_mcap(&mut writer, &info)?;
     drop(writer);
     let original = mcap_file.with_extension("mcap.truncated");
     fs::rename(&mcap_file, &original).map_err(io("keep original".into()))?;
