@@ -253,19 +253,20 @@ fn perr<E: std::fmt::Debug>(e: E) -> LabError {
     LabError::Plot(format!("{e:?}"))
 }
 
-fn draw_figure<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
+/// Fill `root` white and write `caption` along its bottom, one line each; the area above
+/// it is left for the plot.
+fn with_caption<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    caption: &[String],
+) -> Result<DrawingArea<DB, Shift>>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(perr)?;
-    let (w, h) = root.dim_in_pixel();
-    let cap_h = (fig.caption.len() as u32) * 22 + if fig.caption.is_empty() { 0 } else { 12 };
-    let (plot_area, cap_area) = root.split_vertically(h.saturating_sub(cap_h).max(100));
-    let plot_area = plot_area
-        .titled(&fig.title, ("sans-serif", 26))
-        .map_err(perr)?;
-    // Caption.
-    for (i, line) in fig.caption.iter().enumerate() {
+    let (_, h) = root.dim_in_pixel();
+    let cap_h = (caption.len() as u32) * 22 + if caption.is_empty() { 0 } else { 12 };
+    let (above, cap_area) = root.split_vertically(h.saturating_sub(cap_h).max(100));
+    for (i, line) in caption.iter().enumerate() {
         cap_area
             .draw_text(
                 line,
@@ -274,6 +275,16 @@ where
             )
             .map_err(perr)?;
     }
+    Ok(above)
+}
+
+fn draw_figure<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let plot_area = with_caption(root, &fig.caption)?
+        .titled(&fig.title, ("sans-serif", 26))
+        .map_err(perr)?;
     let x_range = fig
         .x_range
         .or_else(|| {
@@ -340,7 +351,6 @@ where
             draw_panel(&area, z, zr, Some(fig.x_label.as_str()))?;
         }
     }
-    let _ = w;
     Ok(())
 }
 

@@ -27,11 +27,11 @@ use plotters::style::RGBColor;
 use control::law::{lqr_gain, Law, LawParams, PAPER_K};
 use control::model::Plant;
 use control::theory::{predict, Prediction, PredictionSpec};
-use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
+use sim_core::{AnkleConfig, ScenarioConfig};
 
 use crate::analysis::{metrics_rel, overlays, total_deviation, Deviation, Overlay, Trace};
 use crate::figure::{colors, render, render_heatmap, Figure, HLine, Panel, Series, Style};
-use crate::run::{run_in_process, RunResult, RunSpec};
+use crate::run::{ankle, falling_body, run_in_process, RunResult, RunSpec};
 use crate::sweep::{heatmap, run_sweep, write_csv, HeatValue, SweepSpec};
 use crate::{LabError, Result};
 
@@ -71,21 +71,6 @@ impl FigReport {
     fn say(&mut self, s: impl Into<String>) {
         self.lines.push(s.into());
     }
-}
-
-fn ankle(substeps: u32, ground: bool) -> ScenarioConfig {
-    let mut a = AnkleConfig {
-        ground,
-        ..AnkleConfig::default()
-    };
-    a.common.substeps = substeps;
-    ScenarioConfig::Ankle(a)
-}
-
-fn falling(substeps: u32) -> ScenarioConfig {
-    let mut f = FallingBodyConfig::default();
-    f.common.substeps = substeps;
-    ScenarioConfig::FallingBody(f)
 }
 
 /// A run with its trace, overlays and combined deviation.
@@ -643,7 +628,7 @@ fn fig9(out: &Path) -> Result<FigReport> {
     for (i, sub) in [1u32, 33].into_iter().enumerate() {
         let label = format!("{sub} substep{}", if sub == 1 { "" } else { "s" });
         let a = analyse(
-            &RunSpec::new(falling(sub), Law::OpenLoop, UNIT_IMPULSE_NM, secs),
+            &RunSpec::new(falling_body(sub), Law::OpenLoop, UNIT_IMPULSE_NM, secs),
             &label,
         )?;
         if i == 0 {
@@ -703,7 +688,7 @@ fn fig9(out: &Path) -> Result<FigReport> {
 }
 
 fn fig10(out: &Path) -> Result<FigReport> {
-    let b = match crate::run::plant_of(&falling(1))? {
+    let b = match crate::run::plant_of(&falling_body(1))? {
         Plant::FallingBody { b } => b,
         Plant::Ankle { .. } => 1.0,
     };
@@ -712,14 +697,14 @@ fn fig10(out: &Path) -> Result<FigReport> {
         out,
         "fig10",
         "Fig 10 — falling body, closed loop K = [320, 25]/b (the paper's normalised loop), vs ZOH theory",
-        falling,
+        falling_body,
         k,
         1.0,
         false,
     )?;
     let direct = pred(Plant::FallingBody { b }, Law::Gains, PAPER_K, 1.0)?;
     let run = run_in_process(
-        &RunSpec::new(falling(1), Law::Gains, UNIT_IMPULSE_NM, 2.0).with_gains(PAPER_K),
+        &RunSpec::new(falling_body(1), Law::Gains, UNIT_IMPULSE_NM, 2.0).with_gains(PAPER_K),
     )?;
     rep.lines.insert(
         0,

@@ -28,7 +28,10 @@ use std::time::Instant;
 
 use control::law::{build, Controller, Law, LawParams, State};
 use control::model::Plant;
-use sim_core::{Actuation, Scenario, ScenarioConfig, TickOutput, MAX_ABS_TORQUE_NM};
+use sim_core::{
+    Actuation, AnkleConfig, FallingBodyConfig, Scenario, ScenarioConfig, TickOutput,
+    MAX_ABS_TORQUE_NM,
+};
 use sim_loop::{
     tick_of, Supervisor, SwitchEvent, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig,
 };
@@ -186,6 +189,23 @@ impl RunResult {
     pub fn ticks_run(&self) -> u64 {
         self.samples.len().saturating_sub(1) as u64
     }
+}
+
+/// The default ankle with `substeps` ODE steps per control period, on the ground or not.
+pub fn ankle(substeps: u32, ground: bool) -> ScenarioConfig {
+    let mut a = AnkleConfig {
+        ground,
+        ..AnkleConfig::default()
+    };
+    a.common.substeps = substeps;
+    ScenarioConfig::Ankle(a)
+}
+
+/// The default falling body with `substeps` ODE steps per control period.
+pub fn falling_body(substeps: u32) -> ScenarioConfig {
+    let mut f = FallingBodyConfig::default();
+    f.common.substeps = substeps;
+    ScenarioConfig::FallingBody(f)
 }
 
 /// The linear plant a scenario stands for ([`Scenario::plant`], from the actual ODE masses).

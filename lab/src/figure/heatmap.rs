@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{finite_range, pad, perr};
+use super::{finite_range, pad, perr, with_caption};
 use crate::Result;
 
 /// A grid of values over `xs × ys` (cell centres), e.g. settle time over K₁ × K₂.
@@ -81,20 +81,10 @@ fn draw_heatmap<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, hm: &HeatMap)
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(perr)?;
-    let (w, h) = root.dim_in_pixel();
-    let cap_h = (hm.caption.len() as u32) * 22 + if hm.caption.is_empty() { 0 } else { 12 };
-    let (top, cap_area) = root.split_vertically(h.saturating_sub(cap_h).max(100));
-    for (i, line) in hm.caption.iter().enumerate() {
-        cap_area
-            .draw_text(
-                line,
-                &TextStyle::from(("sans-serif", 17)).color(&BLACK),
-                (20, 6 + 22 * i as i32),
-            )
-            .map_err(perr)?;
-    }
-    let top = top.titled(&hm.title, ("sans-serif", 24)).map_err(perr)?;
+    let (w, _) = root.dim_in_pixel();
+    let top = with_caption(root, &hm.caption)?
+        .titled(&hm.title, ("sans-serif", 24))
+        .map_err(perr)?;
     let (main, bar) = top.split_horizontally(w.saturating_sub(150));
     let xe = edges(&hm.xs);
     let ye = edges(&hm.ys);

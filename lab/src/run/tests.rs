@@ -1,16 +1,7 @@
 //! Unit tests of `run`, beside it (`run.rs` declares `mod tests;`).
 
 use super::*;
-use sim_core::{AnkleConfig, FallingBodyConfig};
-
-fn ankle(substeps: u32, ground: bool) -> ScenarioConfig {
-    let mut a = AnkleConfig {
-        ground,
-        ..AnkleConfig::default()
-    };
-    a.common.substeps = substeps;
-    ScenarioConfig::Ankle(a)
-}
+use sim_core::FallingBodyConfig;
 
 #[test]
 fn sample_layout_and_impulse_tick() {
