@@ -28,7 +28,7 @@ import time
 
 import pytest
 
-from harness import binary, controller_of, diag_status, diag_values, level, wait_until
+from harness import binary, controller_of, diag_status, diag_values, level, wait_in_charge, wait_until
 
 TIMEOUT_TICKS = 3
 
@@ -44,21 +44,6 @@ def realtime_prefix() -> list[str]:
 
 def start_rt(stack, name: str, exe: str, *args):
     return stack.spawn(name, [*realtime_prefix(), binary(exe), *args])
-
-
-def wait_in_charge(ros, name: str, timeout: float = 15.0):
-    """/diagnostics recorder, once `name` is the active controller and ok."""
-    diags = ros.record("/diagnostics")
-    ok = wait_until(
-        lambda: any(
-            diag_values(d, "watchdog").get("state") == "ok"
-            and diag_values(d, "watchdog").get("active_controller") == name
-            for d in diags.msgs()
-        ),
-        timeout,
-    )
-    assert ok, f"{name} never in charge"
-    return diags
 
 
 def commands_counters_after(diags, t: float, timeout: float = 5.0) -> dict[str, str]:

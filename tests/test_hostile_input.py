@@ -13,12 +13,11 @@
 from __future__ import annotations
 
 import csv
-import signal
 import time
 
 import pytest
 
-from harness import Stack, diag_status, diag_values, level, stamp_s, wait_until
+from harness import Stack, alarm_deadline, diag_status, diag_values, level, stamp_s, wait_until
 from harness import fuzzwire as fw
 from harness import free_domain, release_domain
 
@@ -39,18 +38,7 @@ def stack(request, require_bins):
 
 @pytest.fixture(autouse=True)
 def _deadline(request):
-    if request.config.pluginmanager.hasplugin("timeout"):
-        yield
-        return
-
-    def boom(*_):
-        raise TimeoutError("test exceeded its 240 s deadline")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(240)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
+    yield from alarm_deadline(request, 240)
 
 
 def last_diag(rec, node: str = "sim"):

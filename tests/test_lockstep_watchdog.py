@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from harness import controller_of, diag_status, diag_values, level, stamp_s, wait_until
+from harness import controller_of, diag_status, diag_values, level, stamp_s, wait_in_charge, wait_until
 
 PERIOD = 1.0 / 30.0
 
@@ -77,20 +77,6 @@ def test_lockstep_fails_clearly_when_the_active_controller_never_answers(stack):
     rc = sim.wait(20.0)
     assert rc not in (0, None), sim.output()
     assert "nobody" in sim.output() and "did not answer" in sim.output()
-
-
-def wait_in_charge(ros, name, timeout=15.0):
-    diags = ros.record("/diagnostics")
-    ok = wait_until(
-        lambda: any(
-            diag_values(d, "watchdog").get("state") == "ok"
-            and diag_values(d, "watchdog").get("active_controller") == name
-            for d in diags.msgs()
-        ),
-        timeout,
-    )
-    assert ok, f"{name} never in charge"
-    return diags
 
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])

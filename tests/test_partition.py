@@ -16,8 +16,8 @@ import time
 
 import pytest
 
-from harness import Stack, wait_until
-from harness.netns import Lab, unavailable_reason
+from harness import wait_until
+from harness.netns import stack_on_lab, unavailable_reason
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(180)]
 _reason = unavailable_reason()
@@ -31,16 +31,7 @@ CUT_S = 8.0  # lease + the 2 s lease check of each side + margin
 @pytest.fixture
 def lab(request, require_bins, monkeypatch):
     monkeypatch.setenv("STACK_DDS_LEASE_S", str(LEASE_S))
-    stack = Stack()
-    lab = Lab(["sim", "ctl"])
-    try:
-        yield stack, lab
-    finally:
-        stack.close()
-        lab.close()
-        rep = getattr(request.node, "rep_call", None)
-        if rep is not None and rep.failed:
-            print(f"\n--- logs (ROS_DOMAIN_ID={stack.domain}, lab {lab.tag}) ---\n{stack.logs()}")
+    yield from stack_on_lab(request, ["sim", "ctl"])
 
 
 def watchdog(obs) -> tuple[int | None, str, dict]:

@@ -12,14 +12,13 @@ from __future__ import annotations
 import math
 import os
 import random
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
-from harness import Stack, diag_status, diag_values, stamp_s, wait_until
+from harness import Stack, alarm_deadline, diag_status, diag_values, stamp_s, wait_until
 from harness import fuzzwire as fw
 
 SEED = int(os.environ.get("STACK_FUZZ_SEED", "0")) or random.randrange(1, 2**31)
@@ -31,19 +30,7 @@ N_DATAGRAMS = 3000
 
 @pytest.fixture(autouse=True)
 def _deadline(request):
-    # pytest-timeout (CI's .venv, tests/pytest.ini) owns SIGALRM when loaded:
-    # then its per-test `timeout` marks apply and this fallback steps aside.
-    if request.config.pluginmanager.hasplugin("timeout"):
-        yield
-        return
-    def boom(*_):
-        raise TimeoutError("test exceeded its 240 s deadline")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(240)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
+    yield from alarm_deadline(request, 240)
 
 
 def last_diag(rec):

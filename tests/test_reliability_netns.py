@@ -16,8 +16,8 @@ import time
 
 import pytest
 
-from harness import Stack, controller_of, wait_until
-from harness.netns import Lab, finite, unavailable_reason
+from harness import controller_of, wait_until
+from harness.netns import finite, stack_on_lab, unavailable_reason
 
 # pytest-timeout (tests/pytest.ini: 180 s default) and our own SIGALRM deadline.
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(300)]
@@ -34,16 +34,7 @@ LONG = os.environ.get("STACK_LONG_TESTS") == "1"
 
 @pytest.fixture
 def lab(request, require_bins):
-    stack = Stack()
-    lab = Lab(["sim", "ctl_a", "ctl_b", "obs"])
-    try:
-        yield stack, lab
-    finally:
-        stack.close()
-        lab.close()
-        rep = getattr(request.node, "rep_call", None)
-        if rep is not None and rep.failed:
-            print(f"\n--- logs (ROS_DOMAIN_ID={stack.domain}, lab {lab.tag}) ---\n{stack.logs()}")
+    yield from stack_on_lab(request, ["sim", "ctl_a", "ctl_b", "obs"])
 
 
 # -- analysis of what the observer recorded -------------------------------------

@@ -18,9 +18,12 @@
   impulses and commands, and calls the parameter and std_srvs services -- the
   same calls ``ros2 param set`` / ``ros2 service call`` / ``ros2 topic echo``
   make.
-* :mod:`.waits`, :mod:`.messages` -- :func:`wait_until`, :func:`stamp_s` and
-  the diagnostics readers.
-* :mod:`.netns` (hosts in network namespaces), :mod:`.fuzzwire` (malformed
+* :mod:`.waits`, :mod:`.messages` -- :func:`wait_until`,
+  :func:`wait_in_charge` (the watchdog shows a controller in charge),
+  :func:`alarm_deadline` (a per-test deadline without pytest-timeout),
+  :func:`stamp_s` and the diagnostics readers.
+* :mod:`.netns` (hosts in network namespaces; :func:`.netns.stack_on_lab`
+  for a fixture), :mod:`.fuzzwire` (malformed
   input), :mod:`.ros2cli` and :mod:`.rclpy_controller` (tools) build on these.
 """
 
@@ -31,7 +34,7 @@ from .messages import controller_of, diag_status, diag_values, level, stamp_s
 from .procs import REPO, Proc, bin_dir, binary, log_dir, missing_binary
 from .ros import TOPIC_TYPES, Recorder, Ros, Sample, msg_type
 from .stack import Stack
-from .waits import wait_until
+from .waits import alarm_deadline, wait_in_charge, wait_until
 
 __all__ = [
     "controller_of",
@@ -55,5 +58,7 @@ __all__ = [
     "msg_type",
     "release_domain",
     "stamp_s",
+    "alarm_deadline",
+    "wait_in_charge",
     "wait_until",
 ]

@@ -165,6 +165,22 @@ class Lab:
         self._made.clear()
 
 
+def stack_on_lab(request, hosts: list[str]):
+    """A fixture body to ``yield from``: yields ``(Stack, Lab(hosts))``, then
+    closes both (also after a failure) and prints the stack's logs when the
+    test failed."""
+    stack = Stack()
+    lab = Lab(hosts)
+    try:
+        yield stack, lab
+    finally:
+        stack.close()
+        lab.close()
+        rep = getattr(request.node, "rep_call", None)
+        if rep is not None and rep.failed:
+            print(f"\n--- logs (ROS_DOMAIN_ID={stack.domain}, lab {lab.tag}) ---\n{stack.logs()}")
+
+
 # -- an rclpy node on another host ------------------------------------------------
 
 
