@@ -12,7 +12,11 @@
 //! headers; `tests/layout.rs` recompiles that C program (`tests/layout_c.c`) and compares every
 //! size, offset and constant again, so a header change is caught by `cargo test`.
 //!
+//! ODE has no units of its own; the stack uses SI throughout (m, kg, s, rad, N, N·m), and the
+//! function docs say so where an argument is a physical quantity.
+//!
 //! `build.rs` links `libode` through pkg-config (falls back to `-lode`, or `ODE_LIB_DIR`).
+#![warn(missing_docs)]
 #![allow(non_camel_case_types, non_snake_case, non_upper_case_globals)]
 
 use std::mem::{offset_of, size_of};
@@ -233,28 +237,47 @@ pub type dNearCallback = unsafe extern "C" fn(data: *mut c_void, o1: dGeomID, o2
 
 unsafe extern "C" {
     // odeinit.h
+    /// Initialise ODE (`uiInitFlags`: `dInitFlag*` bits, 0 for the defaults); non-zero on success.
     pub fn dInitODE2(uiInitFlags: c_uint) -> c_int;
+    /// Release ODE's global data; the last call of a process that used [`dInitODE2`].
     pub fn dCloseODE();
+    /// Allocate the calling thread's ODE data (`uiAllocateFlags`: e.g. [`dAllocateMaskAll`]); non-zero on success.
     pub fn dAllocateODEDataForThread(uiAllocateFlags: c_uint) -> c_int;
+    /// Free the calling thread's ODE data.
     pub fn dCleanupODEAllDataForThread();
+    /// Whether ODE was built with the configuration `token` (NUL-terminated, e.g. `ODE_double_precision`); 1 if so.
     pub fn dCheckConfiguration(token: *const c_char) -> c_int;
 
     // misc.h
+    /// Seed ODE's internal random generator (used by `dWorldQuickStep`'s constraint order).
     pub fn dRandSetSeed(s: c_ulong);
+    /// The current seed of ODE's internal random generator.
     pub fn dRandGetSeed() -> c_ulong;
 
     // objects.h: world
+    /// Create an empty world (gravity zero, ODE's default ERP and CFM).
     pub fn dWorldCreate() -> dWorldID;
+    /// Destroy a world and every body and joint in it (not those in joint groups).
     pub fn dWorldDestroy(world: dWorldID);
+    /// Set the world's gravity vector, m/s².
     pub fn dWorldSetGravity(w: dWorldID, x: dReal, y: dReal, z: dReal);
+    /// Write the world's gravity vector (m/s²) into `gravity` (a [`dVector3`]).
     pub fn dWorldGetGravity(w: dWorldID, gravity: *mut dReal);
+    /// Set the world's global error reduction parameter (0..1, dimensionless).
     pub fn dWorldSetERP(w: dWorldID, erp: dReal);
+    /// The world's global error reduction parameter.
     pub fn dWorldGetERP(w: dWorldID) -> dReal;
+    /// Set the world's global constraint force mixing (≥ 0).
     pub fn dWorldSetCFM(w: dWorldID, cfm: dReal);
+    /// The world's global constraint force mixing.
     pub fn dWorldGetCFM(w: dWorldID) -> dReal;
+    /// Advance the world by `stepsize` s with the big-matrix (reproducible) stepper; non-zero on success.
     pub fn dWorldStep(w: dWorldID, stepsize: dReal) -> c_int;
+    /// Advance the world by `stepsize` s with the iterative QuickStep stepper; non-zero on success.
     pub fn dWorldQuickStep(w: dWorldID, stepsize: dReal) -> c_int;
+    /// Set the number of QuickStep iterations per step.
     pub fn dWorldSetQuickStepNumIterations(w: dWorldID, num: c_int);
+    /// Give the world's stepper a threading implementation (`functions_info` from [`dThreadingImplementationGetFunctions`]).
     pub fn dWorldSetStepThreadingImplementation(
         w: dWorldID,
         functions_info: *const dxThreadingFunctionsInfo,
@@ -262,37 +285,63 @@ unsafe extern "C" {
     );
 
     // threading_impl.h
+    /// Allocate a threading implementation that runs everything on the calling thread.
     pub fn dThreadingAllocateSelfThreadedImplementation() -> dThreadingImplementationID;
+    /// The function table of a threading implementation, for [`dWorldSetStepThreadingImplementation`].
     pub fn dThreadingImplementationGetFunctions(
         impl_: dThreadingImplementationID,
     ) -> *const dxThreadingFunctionsInfo;
+    /// Stop a threading implementation's processing (before freeing it).
     pub fn dThreadingImplementationShutdownProcessing(impl_: dThreadingImplementationID);
+    /// Free a threading implementation no world uses any more.
     pub fn dThreadingFreeImplementation(impl_: dThreadingImplementationID);
 
     // objects.h: bodies
+    /// Create a body in world `w` (at the origin, at rest, unit mass).
     pub fn dBodyCreate(w: dWorldID) -> dBodyID;
+    /// Destroy a body; joints attached to it are detached, not destroyed.
     pub fn dBodyDestroy(b: dBodyID);
+    /// Attach a user data pointer to a body.
     pub fn dBodySetData(b: dBodyID, data: *mut c_void);
+    /// The user data pointer of a body.
     pub fn dBodyGetData(b: dBodyID) -> *mut c_void;
+    /// Set the position of a body's centre of mass, world frame, m.
     pub fn dBodySetPosition(b: dBodyID, x: dReal, y: dReal, z: dReal);
+    /// Set a body's orientation from a [`dMatrix3`] (`R`, row-major in rows of four).
     pub fn dBodySetRotation(b: dBodyID, R: *const dReal);
+    /// Set a body's linear velocity, world frame, m/s.
     pub fn dBodySetLinearVel(b: dBodyID, x: dReal, y: dReal, z: dReal);
+    /// Set a body's angular velocity, world frame, rad/s.
     pub fn dBodySetAngularVel(b: dBodyID, x: dReal, y: dReal, z: dReal);
+    /// A body's position (a [`dVector3`], world frame, m), valid until the body changes.
     pub fn dBodyGetPosition(b: dBodyID) -> *const dReal;
+    /// A body's orientation (a [`dMatrix3`]), valid until the body changes.
     pub fn dBodyGetRotation(b: dBodyID) -> *const dReal;
+    /// A body's linear velocity (a [`dVector3`], world frame, m/s).
     pub fn dBodyGetLinearVel(b: dBodyID) -> *const dReal;
+    /// A body's angular velocity (a [`dVector3`], world frame, rad/s).
     pub fn dBodyGetAngularVel(b: dBodyID) -> *const dReal;
+    /// Set a body's mass parameters (copied from `mass`).
     pub fn dBodySetMass(b: dBodyID, mass: *const dMass);
+    /// Copy a body's mass parameters into `mass`.
     pub fn dBodyGetMass(b: dBodyID, mass: *mut dMass);
+    /// Add a force at the centre of mass for the next step, world frame, N.
     pub fn dBodyAddForce(b: dBodyID, fx: dReal, fy: dReal, fz: dReal);
+    /// Add a torque for the next step, world frame, N·m.
     pub fn dBodyAddTorque(b: dBodyID, fx: dReal, fy: dReal, fz: dReal);
+    /// 1 if bodies `b1` and `b2` are connected by a joint not of type `joint_type`.
     pub fn dAreConnectedExcluding(b1: dBodyID, b2: dBodyID, joint_type: c_int) -> c_int;
 
     // mass.h
+    /// 1 if the mass parameters are physically valid (positive mass, positive-definite inertia).
     pub fn dMassCheck(m: *const dMass) -> c_int;
+    /// Set all mass parameters to zero.
     pub fn dMassSetZero(m: *mut dMass);
+    /// Mass parameters of a solid sphere of `total_mass` kg and `radius` m.
     pub fn dMassSetSphereTotal(m: *mut dMass, total_mass: dReal, radius: dReal);
+    /// Mass parameters of a solid box of `total_mass` kg with side lengths `lx`, `ly`, `lz` m.
     pub fn dMassSetBoxTotal(m: *mut dMass, total_mass: dReal, lx: dReal, ly: dReal, lz: dReal);
+    /// Mass parameters of a solid capsule of `total_mass` kg along axis `direction` (1 = x, 2 = y, 3 = z), `radius` and cylinder `length` m.
     pub fn dMassSetCapsuleTotal(
         m: *mut dMass,
         total_mass: dReal,
@@ -300,48 +349,85 @@ unsafe extern "C" {
         radius: dReal,
         length: dReal,
     );
+    /// Move the mass's centre by (`x`, `y`, `z`) m, adjusting the inertia.
     pub fn dMassTranslate(m: *mut dMass, x: dReal, y: dReal, z: dReal);
+    /// Add mass `b` to mass `a` (in place).
     pub fn dMassAdd(a: *mut dMass, b: *const dMass);
 
     // objects.h: joints
+    /// Create a ball-and-socket joint in `w` (in `group`, or none if null).
     pub fn dJointCreateBall(w: dWorldID, group: dJointGroupID) -> dJointID;
+    /// Create a hinge joint in `w` (in `group`, or none if null).
     pub fn dJointCreateHinge(w: dWorldID, group: dJointGroupID) -> dJointID;
+    /// Create a fixed joint in `w` (in `group`, or none if null).
     pub fn dJointCreateFixed(w: dWorldID, group: dJointGroupID) -> dJointID;
+    /// Create an angular motor joint in `w` (in `group`, or none if null).
     pub fn dJointCreateAMotor(w: dWorldID, group: dJointGroupID) -> dJointID;
+    /// Create a contact joint from `c` (copied) in `w`, normally in a per-step `group`.
     pub fn dJointCreateContact(w: dWorldID, group: dJointGroupID, c: *const dContact) -> dJointID;
+    /// Destroy a joint (detaching it first).
     pub fn dJointDestroy(j: dJointID);
+    /// Attach a joint to two bodies (a null body means the static environment).
     pub fn dJointAttach(j: dJointID, body1: dBodyID, body2: dBodyID);
+    /// Body `index` (0 or 1) of a joint; null for the environment.
     pub fn dJointGetBody(j: dJointID, index: c_int) -> dBodyID;
+    /// Have the joint write its forces and torques into `fb` at each step (null to stop).
     pub fn dJointSetFeedback(j: dJointID, fb: *mut dJointFeedback);
+    /// The feedback buffer set by [`dJointSetFeedback`], or null.
     pub fn dJointGetFeedback(j: dJointID) -> *mut dJointFeedback;
+    /// Set a ball joint's anchor, world frame, m.
     pub fn dJointSetBallAnchor(j: dJointID, x: dReal, y: dReal, z: dReal);
+    /// Write a ball joint's anchor (on body 1, world frame, m) into `result` (a [`dVector3`]).
     pub fn dJointGetBallAnchor(j: dJointID, result: *mut dReal);
+    /// Set a hinge's anchor, world frame, m.
     pub fn dJointSetHingeAnchor(j: dJointID, x: dReal, y: dReal, z: dReal);
+    /// Set a hinge's axis, world frame (normalised by ODE).
     pub fn dJointSetHingeAxis(j: dJointID, x: dReal, y: dReal, z: dReal);
+    /// Write a hinge's anchor (on body 1, world frame, m) into `result` (a [`dVector3`]).
     pub fn dJointGetHingeAnchor(j: dJointID, result: *mut dReal);
+    /// Write a hinge's axis (world frame) into `result` (a [`dVector3`]).
     pub fn dJointGetHingeAxis(j: dJointID, result: *mut dReal);
+    /// A hinge's angle, rad (zero where it was attached).
     pub fn dJointGetHingeAngle(j: dJointID) -> dReal;
+    /// A hinge's angle rate, rad/s.
     pub fn dJointGetHingeAngleRate(j: dJointID) -> dReal;
+    /// Set hinge parameter `parameter` (a `dParam*` constant) to `value`.
     pub fn dJointSetHingeParam(j: dJointID, parameter: c_int, value: dReal);
+    /// Hinge parameter `parameter` (a `dParam*` constant).
     pub fn dJointGetHingeParam(j: dJointID, parameter: c_int) -> dReal;
+    /// Add a torque about a hinge's axis for the next step, N·m (equal and opposite on the bodies).
     pub fn dJointAddHingeTorque(j: dJointID, torque: dReal);
+    /// Fix a fixed joint at the bodies' current relative position and orientation.
     pub fn dJointSetFixed(j: dJointID);
+    /// Set an angular motor's mode (e.g. [`dAMotorUser`]).
     pub fn dJointSetAMotorMode(j: dJointID, mode: c_int);
+    /// Set how many axes (0..=3) an angular motor controls.
     pub fn dJointSetAMotorNumAxes(j: dJointID, num: c_int);
+    /// Set angular motor axis `anum` to (`x`, `y`, `z`), relative to frame `rel` (e.g. [`dAMotorRelGlobal`]).
     pub fn dJointSetAMotorAxis(j: dJointID, anum: c_int, rel: c_int, x: dReal, y: dReal, z: dReal);
+    /// Set angular motor parameter `parameter` (a `dParam*` constant, offset per axis) to `value`.
     pub fn dJointSetAMotorParam(j: dJointID, parameter: c_int, value: dReal);
+    /// Add torques about an angular motor's axes for the next step, N·m.
     pub fn dJointAddAMotorTorques(j: dJointID, torque1: dReal, torque2: dReal, torque3: dReal);
 
     // objects.h: joint groups
+    /// Create a joint group (`max_size` is ignored by ODE ≥ 0.6; pass 0).
     pub fn dJointGroupCreate(max_size: c_int) -> dJointGroupID;
+    /// Destroy a joint group and every joint in it.
     pub fn dJointGroupDestroy(g: dJointGroupID);
+    /// Destroy every joint in a group, keeping the group (per-step contacts).
     pub fn dJointGroupEmpty(g: dJointGroupID);
 
     // collision_space.h / collision.h
+    /// Create a simple (all-pairs) collision space inside `space` (or top-level if null).
     pub fn dSimpleSpaceCreate(space: dSpaceID) -> dSpaceID;
+    /// Create a multi-resolution hash collision space inside `space` (or top-level if null).
     pub fn dHashSpaceCreate(space: dSpaceID) -> dSpaceID;
+    /// Destroy a space (and, by default, the geoms in it).
     pub fn dSpaceDestroy(space: dSpaceID);
+    /// Call `callback` with `data` for every pair of geoms in `space` whose bounding boxes overlap.
     pub fn dSpaceCollide(space: dSpaceID, data: *mut c_void, callback: Option<dNearCallback>);
+    /// Collide two geoms: write at most `flags & 0xffff` contacts, `skip` bytes apart, into `contact`; the number written.
     pub fn dCollide(
         o1: dGeomID,
         o2: dGeomID,
@@ -349,14 +435,23 @@ unsafe extern "C" {
         contact: *mut dContactGeom,
         skip: c_int,
     ) -> c_int;
+    /// Create a plane `a·x + b·y + c·z = d` (normal (a, b, c), m) in `space`.
     pub fn dCreatePlane(space: dSpaceID, a: dReal, b: dReal, c: dReal, d: dReal) -> dGeomID;
+    /// Create a sphere of `radius` m in `space`.
     pub fn dCreateSphere(space: dSpaceID, radius: dReal) -> dGeomID;
+    /// Create a box with side lengths `lx`, `ly`, `lz` m in `space`.
     pub fn dCreateBox(space: dSpaceID, lx: dReal, ly: dReal, lz: dReal) -> dGeomID;
+    /// Create a capsule of `radius` and cylinder `length` m along its local z in `space`.
     pub fn dCreateCapsule(space: dSpaceID, radius: dReal, length: dReal) -> dGeomID;
+    /// Destroy a geom (removing it from its space).
     pub fn dGeomDestroy(geom: dGeomID);
+    /// Attach a geom to a body (null: a static geom).
     pub fn dGeomSetBody(geom: dGeomID, body: dBodyID);
+    /// The body of a geom, or null.
     pub fn dGeomGetBody(geom: dGeomID) -> dBodyID;
+    /// Attach a user data pointer to a geom.
     pub fn dGeomSetData(geom: dGeomID, data: *mut c_void);
+    /// The user data pointer of a geom.
     pub fn dGeomGetData(geom: dGeomID) -> *mut c_void;
 }
 
