@@ -173,19 +173,6 @@ impl Dds {
                 create($name, node.create_subscription::<$t>(&t, Some($q)))?
             }};
         }
-        let states = sub!(JointState, topics::JOINT_STATES, qos::state());
-        let commands = sub!(JointState, topics::JOINT_COMMAND, qos::command());
-        let active = sub!(
-            StringMsg,
-            topics::ACTIVE_CONTROLLER,
-            qos::active_controller()
-        );
-        let diagnostics = sub!(DiagnosticArray, topics::DIAGNOSTICS, qos::diagnostics());
-        let t = topic::<WrenchStamped>(&mut node, topics::IMPULSE, &qos::impulse())?;
-        let impulses = create(
-            topics::IMPULSE,
-            node.create_publisher::<WrenchStamped>(&t, Some(qos::impulse())),
-        )?;
         // The sim's parameter service `/{sim_node}/{suffix}` of rcl_interfaces type `ty`.
         fn client<Req, Resp>(
             node: &mut Node,
@@ -210,21 +197,31 @@ impl Dds {
                 ),
             )
         }
-        let get_params = client(&mut node, sim_node, "get_parameters", "GetParameters")?;
-        let set_params = client(&mut node, sim_node, "set_parameters", "SetParameters")?;
-        msgs::context::spawn_spinner(&mut node)?;
-        Ok(Dds {
-            states,
-            commands,
-            active,
-            diagnostics,
-            impulses,
-            get_params,
-            set_params,
+        // Created in field order.
+        let mut dds = Dds {
+            states: sub!(JointState, topics::JOINT_STATES, qos::state()),
+            commands: sub!(JointState, topics::JOINT_COMMAND, qos::command()),
+            active: sub!(
+                StringMsg,
+                topics::ACTIVE_CONTROLLER,
+                qos::active_controller()
+            ),
+            diagnostics: sub!(DiagnosticArray, topics::DIAGNOSTICS, qos::diagnostics()),
+            impulses: {
+                let t = topic::<WrenchStamped>(&mut node, topics::IMPULSE, &qos::impulse())?;
+                create(
+                    topics::IMPULSE,
+                    node.create_publisher::<WrenchStamped>(&t, Some(qos::impulse())),
+                )?
+            },
+            get_params: client(&mut node, sim_node, "get_parameters", "GetParameters")?,
+            set_params: client(&mut node, sim_node, "set_parameters", "SetParameters")?,
             sim_node: sim_node.into(),
             node,
             _ctx: ctx,
-        })
+        };
+        msgs::context::spawn_spinner(&mut dds.node)?;
+        Ok(dds)
     }
 
     /// Read the sim's `scenario`, `length_m` and `rate_hz` (parameters it does not have, such as
