@@ -173,55 +173,55 @@ impl Dds {
                 create($name, node.create_subscription::<$t>(&t, Some($q)))?
             }};
         }
-        let states = sub!(JointState, topics::JOINT_STATES, qos::state());
-        let commands = sub!(JointState, topics::JOINT_COMMAND, qos::command());
-        let active = sub!(
-            StringMsg,
-            topics::ACTIVE_CONTROLLER,
-            qos::active_controller()
-        );
-        let diagnostics = sub!(DiagnosticArray, topics::DIAGNOSTICS, qos::diagnostics());
-        let t = topic::<WrenchStamped>(&mut node, topics::IMPULSE, &qos::impulse())?;
-        let impulses = create(
-            topics::IMPULSE,
-            node.create_publisher::<WrenchStamped>(&t, Some(qos::impulse())),
-        )?;
-        let service = |suffix: &str| format!("/{sim_node}/{suffix}");
-        let get_name = service("get_parameters");
-        let get_params = create(
-            &get_name,
-            node.create_client(
-                ServiceMapping::Enhanced,
-                &create(&get_name, Name::parse(&get_name))?,
-                &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-                qos::service(),
-                qos::service(),
+        // The sim's parameter service `/{sim_node}/{suffix}` of rcl_interfaces type `ty`.
+        fn client<Req, Resp>(
+            node: &mut Node,
+            sim_node: &str,
+            suffix: &str,
+            ty: &str,
+        ) -> Result<Client<Req, Resp>, SetupError>
+        where
+            Req: ros2_client::Message + Clone + 'static,
+            Resp: ros2_client::Message + 'static,
+        {
+            let name = format!("/{sim_node}/{suffix}");
+            let parsed = create(&name, Name::parse(&name))?;
+            create(
+                &name,
+                node.create_client(
+                    ServiceMapping::Enhanced,
+                    &parsed,
+                    &ServiceTypeName::new("rcl_interfaces", ty),
+                    qos::service(),
+                    qos::service(),
+                ),
+            )
+        }
+        // Created in field order.
+        let mut dds = Dds {
+            states: sub!(JointState, topics::JOINT_STATES, qos::state()),
+            commands: sub!(JointState, topics::JOINT_COMMAND, qos::command()),
+            active: sub!(
+                StringMsg,
+                topics::ACTIVE_CONTROLLER,
+                qos::active_controller()
             ),
-        )?;
-        let set_name = service("set_parameters");
-        let set_params = create(
-            &set_name,
-            node.create_client(
-                ServiceMapping::Enhanced,
-                &create(&set_name, Name::parse(&set_name))?,
-                &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-                qos::service(),
-                qos::service(),
-            ),
-        )?;
-        msgs::context::spawn_spinner(&mut node)?;
-        Ok(Dds {
-            states,
-            commands,
-            active,
-            diagnostics,
-            impulses,
-            get_params,
-            set_params,
+            diagnostics: sub!(DiagnosticArray, topics::DIAGNOSTICS, qos::diagnostics()),
+            impulses: {
+                let t = topic::<WrenchStamped>(&mut node, topics::IMPULSE, &qos::impulse())?;
+                create(
+                    topics::IMPULSE,
+                    node.create_publisher::<WrenchStamped>(&t, Some(qos::impulse())),
+                )?
+            },
+            get_params: client(&mut node, sim_node, "get_parameters", "GetParameters")?,
+            set_params: client(&mut node, sim_node, "set_parameters", "SetParameters")?,
             sim_node: sim_node.into(),
             node,
             _ctx: ctx,
-        })
+        };
+        msgs::context::spawn_spinner(&mut dds.node)?;
+        Ok(dds)
     }
 
     /// Read the sim's `scenario`, `length_m` and `rate_hz` (parameters it does not have, such as
