@@ -1,16 +1,22 @@
-//! Control laws behind one real-time-safe trait.
+//! Control laws behind one real-time-safe trait, for one joint or N.
 //!
 //! # Conventions
-//! - [`State`] carries `x = [θ, θ̇]` (rad, rad/s) and the stamp (s) of the measurement.
-//! - Torque laws (`lqr`, `gains`) command `u = −K·(x − x_target)` with `x_target = [target_rad, 0]`,
-//!   in N·m, positive along `+θ` (same sign as [`crate::model`] and [`crate::lqr`]); with
-//!   `torque_limit_nm = Some(L)` the torque is clamped to `[−L, L]`.
+//! - [`JointsState`] carries `x = [q, q̇]` of N joints (rad, rad/s, [`crate::joints`]) and the
+//!   stamp (s) of the measurement; [`State`] is the one-joint state `x = [θ, θ̇]`, the `N = 1`
+//!   case, with [`LawParams`] / [`Command`] its one-joint parameters and command. Each law is
+//!   written once, for N joints ([`JointsParams`], [`Controller::update_joints`]); the one-joint
+//!   methods convert (without allocating) and call it. A state with another joint count than the
+//!   configured plant is refused ([`ControlError::Joints`]).
+//! - Torque laws (`lqr`, `gains`) command `u = −K·(x − x_target)` with `x_target = [target_rad, 0]`
+//!   (`K` is `N × 2N`), in N·m, positive along `+q` (same sign as [`crate::model`] and
+//!   [`crate::lqr`]); with `torque_limit_nm = Some(L)` joint `i`'s torque is clamped to
+//!   `[−Lᵢ, Lᵢ]`. `lqr` designs `K` on the [`DesignModel`] map (ZOH by default).
 //! - `servo` is the paper's ODE joint-motor servo: [`Command::Motor`] with target velocity
-//!   `v = s·(q_d − q_c)` (rad/s) and the motor's max torque (N·m). With an ideal motor the
+//!   `v = s·(q_d − q_c)` (rad/s) and the motor's max torque (N·m), per joint. With an ideal motor the
 //!   discrete loop is `θ[n+1] = (1 − s·h)·θ[n] + s·h·q_d`, stable only for `0 < s·h < 2`
 //!   (`s < 60 /s` at 30 Hz); [`build`] / [`Controller::configure`] reject `s·h ∉ (0, 2)` unless
 //!   `allow_unstable` is set.
-//! - `open_loop` commands zero torque (the paper's open-loop figures).
+//! - `open_loop` commands zero torque on every joint (the paper's open-loop figures).
 //!
 //! # Lifecycle
 //! `configure(params)` (validates, recomputes gains, may allocate; on error the previous
@@ -27,8 +33,13 @@ use std::str::FromStr;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::lqr::{dlqr, LqrError};
-use crate::model::{ModelError, Plant, DEFAULT_PERIOD_S};
+use crate::joints::{JointCountError, Joints, JointsCommand, JointsState};
+use crate::lqr::LqrError;
+use crate::model::{DesignModel, ModelError, Plant, DEFAULT_PERIOD_S};
+
+mod joints_law;
+
+pub use joints_law::{build_joints, lqr_gain_joints, JointsParams, OpenLoop, Servo, StateFeedback};
 
 /// A measured joint state.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -59,7 +70,42 @@ pub enum Command {
     },
 }
 
+impl State {
+    /// The same state as a one-joint [`JointsState`].
+    pub fn to_joints(&self) -> JointsState {
+        JointsState {
+            stamp_s: self.stamp_s,
+            position_rad: Joints::one(self.position_rad),
+            velocity_rad_s: Joints::one(self.velocity_rad_s),
+        }
+    }
+}
+
 impl Command {
+    /// The one-joint command of a one-joint [`JointsCommand`]; another joint count is a
+    /// [`ControlError::Joints`].
+    pub fn from_joints(c: &JointsCommand) -> Result<Self, ControlError> {
+        Ok(match c {
+            JointsCommand::Torque { torque_nm } => {
+                torque_nm.expect_len(1)?;
+                Command::Torque {
+                    torque_nm: torque_nm[0],
+                }
+            }
+            JointsCommand::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            } => {
+                velocity_rad_s.expect_len(1)?;
+                max_torque_nm.expect_len(1)?;
+                Command::Motor {
+                    velocity_rad_s: velocity_rad_s[0],
+                    max_torque_nm: max_torque_nm[0],
+                }
+            }
+        })
+    }
+
     /// The torque of a [`Command::Torque`], `None` for a motor command.
     pub fn torque_nm(&self) -> Option<f64> {
         match *self {
@@ -152,6 +198,9 @@ pub enum ControlError {
         /// The field.
         field: &'static str,
     },
+    /// The state, a per-joint parameter or a command has another joint count than the plant.
+    #[error("joint count: {0}")]
+    Joints(#[from] JointCountError),
     /// The law computed a non-finite command (e.g. overflow); nothing is emitted.
     #[error("law produced a non-finite command")]
     NonFiniteCommand,
@@ -172,6 +221,11 @@ pub struct LawParams {
     pub plant: Plant,
     /// Control period h (s). Default 1/30.
     pub period_s: f64,
+    /// The per-tick map `lqr` designs on (and `theory` predicts with). Default `zoh`.
+    pub design_model: DesignModel,
+    /// Semi-implicit Euler steps per period of the `ode` design model (the simulator's
+    /// `substeps`, 1..=100000). Default 1.
+    pub design_substeps: u32,
     /// LQR state weight Q (row-major 2×2, symmetric ≥ 0). Default CᵀC = diag(1, 0).
     pub q: [[f64; 2]; 2],
     /// LQR input weight R (> 0). Default 1.
@@ -198,6 +252,8 @@ impl Default for LawParams {
         Self {
             plant: Plant::default(),
             period_s: DEFAULT_PERIOD_S,
+            design_model: DesignModel::Zoh,
+            design_substeps: 1,
             q: [[1.0, 0.0], [0.0, 0.0]],
             r: 1.0,
             k: PAPER_K,
@@ -217,79 +273,12 @@ fn invalid(field: &'static str, reason: impl Into<String>) -> ControlError {
     }
 }
 
-fn finite(field: &'static str, v: f64) -> Result<(), ControlError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(field, format!("must be finite, got {v}")))
-    }
-}
-
 impl LawParams {
-    /// Validate every field (finiteness of all, ranges of the ones `law` uses).
+    /// Validate every field (finiteness of all, ranges of the ones `law` uses): the rules of
+    /// [`JointsParams::validate`] for the `N = 1` case.
     pub fn validate(&self, law: Law) -> Result<(), ControlError> {
         self.plant.validate()?;
-        if !(self.period_s.is_finite() && self.period_s > 0.0) {
-            return Err(invalid(
-                "period_s",
-                format!("must be finite and > 0, got {}", self.period_s),
-            ));
-        }
-        for (i, v) in self.q.iter().flatten().enumerate() {
-            if !v.is_finite() {
-                return Err(invalid("q", format!("entry {i} is {v}")));
-            }
-        }
-        finite("r", self.r)?;
-        finite("k", self.k[0])?;
-        finite("k", self.k[1])?;
-        finite("s_per_s", self.s_per_s)?;
-        finite("servo_max_torque_nm", self.servo_max_torque_nm)?;
-        finite("target_rad", self.target_rad)?;
-        if let Some(l) = self.torque_limit_nm {
-            if !(l.is_finite() && l > 0.0) {
-                return Err(invalid(
-                    "torque_limit_nm",
-                    format!("must be finite and > 0 when set, got {l}"),
-                ));
-            }
-        }
-        match law {
-            Law::Lqr => {
-                if self.r <= 0.0 {
-                    return Err(invalid("r", format!("must be > 0, got {}", self.r)));
-                }
-                let q = self.q;
-                if (q[0][1] - q[1][0]).abs() > 1e-12 * (q[0][1].abs() + q[1][0].abs()).max(1.0) {
-                    return Err(invalid("q", "must be symmetric"));
-                }
-                // 2×2 symmetric PSD: diagonal ≥ 0 and determinant ≥ 0.
-                let det = q[0][0] * q[1][1] - q[0][1] * q[1][0];
-                let scale = q.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
-                if q[0][0] < 0.0 || q[1][1] < 0.0 || det < -1e-12 * scale * scale {
-                    return Err(invalid("q", "must be positive semi-definite"));
-                }
-            }
-            Law::Servo => {
-                if self.servo_max_torque_nm <= 0.0 {
-                    return Err(invalid(
-                        "servo_max_torque_nm",
-                        format!("must be > 0, got {}", self.servo_max_torque_nm),
-                    ));
-                }
-                let product = self.s_per_s * self.period_s;
-                let stable = product > 0.0 && product < 2.0;
-                if !(self.allow_unstable || stable) {
-                    return Err(ControlError::UnstableServo {
-                        s_per_s: self.s_per_s,
-                        period_s: self.period_s,
-                        product,
-                    });
-                }
-            }
-            Law::Gains | Law::OpenLoop => {}
-        }
-        Ok(())
+        self.to_joints().validate(law)
     }
 
     /// Q as a dynamic matrix.
@@ -300,49 +289,83 @@ impl LawParams {
             &[self.q[0][0], self.q[0][1], self.q[1][0], self.q[1][1]],
         )
     }
+
+    /// The same parameters for the N-joint laws (`N = 1`). Not validated: see
+    /// [`LawParams::validate`].
+    pub fn to_joints(&self) -> JointsParams {
+        JointsParams {
+            plant: self.plant.mechanical(),
+            period_s: self.period_s,
+            design_model: self.design_model,
+            design_substeps: self.design_substeps,
+            q: self.q_matrix(),
+            r: DMatrix::from_element(1, 1, self.r),
+            k: DMatrix::from_row_slice(1, 2, &self.k),
+            s_per_s: Joints::one(self.s_per_s),
+            servo_max_torque_nm: Joints::one(self.servo_max_torque_nm),
+            target_rad: Joints::one(self.target_rad),
+            torque_limit_nm: self.torque_limit_nm.map(Joints::one),
+            allow_unstable: self.allow_unstable,
+        }
+    }
 }
 
-/// LQR gain for `params`: `dlqr(zoh(plant, period), Q, R)`, returned as `[K₁, K₂]` with the
-/// closed-loop eigenvalues.
+/// LQR gain for `params`: `dlqr` of the design-model map of (plant, period), Q, R, returned as
+/// `[K₁, K₂]` with the closed-loop eigenvalues (the `N = 1` case of [`lqr_gain_joints`]).
 pub fn lqr_gain(params: &LawParams) -> Result<([f64; 2], crate::lqr::Lqr), ControlError> {
-    params.validate(Law::Lqr)?;
-    let d = params.plant.discretise(params.period_s)?;
-    let sol = dlqr(
-        &d.a_dyn(),
-        &d.b_dyn(),
-        &params.q_matrix(),
-        &DMatrix::from_element(1, 1, params.r),
-        None,
-    )?;
+    params.plant.validate()?;
+    let sol = lqr_gain_joints(&params.to_joints())?;
     Ok(([sol.k[(0, 0)], sol.k[(0, 1)]], sol))
 }
 
-/// A control law with a small lifecycle; see the module docs.
+/// A control law with a small lifecycle; see the module docs. Each law implements the N-joint
+/// methods; the one-joint ones (`configure`, `activate`, `update`, `gain`) are the `N = 1` case.
 pub trait Controller: Send {
     /// Which law this is.
     fn law(&self) -> Law;
 
+    /// One-joint [`Controller::configure_joints`].
+    fn configure(&mut self, params: &LawParams) -> Result<(), ControlError> {
+        params.plant.validate()?;
+        self.configure_joints(&params.to_joints())
+    }
+
     /// Validate `params` and recompute gains (may allocate; not real-time). On error the previous
     /// configuration stays in force.
-    fn configure(&mut self, params: &LawParams) -> Result<(), ControlError> {
-        let _ = params;
-        Ok(())
+    fn configure_joints(&mut self, params: &JointsParams) -> Result<(), ControlError>;
+
+    /// One-joint [`Controller::activate_joints`].
+    fn activate(&mut self, state: &State) {
+        self.activate_joints(&state.to_joints());
     }
 
     /// Called when the law becomes the active one, with the current state (bumpless switch).
-    fn activate(&mut self, state: &State) {
+    fn activate_joints(&mut self, state: &JointsState) {
         let _ = state;
     }
 
+    /// One-joint [`Controller::update_joints`] (real-time safe as well).
+    fn update(&mut self, state: &State) -> Result<Command, ControlError> {
+        Command::from_joints(&self.update_joints(&state.to_joints())?)
+    }
+
     /// One tick: the command answering `state`. Real-time safe (no allocation, locks or
-    /// blocking). Non-finite input → `Err` for that tick; never returns a non-finite command.
-    fn update(&mut self, state: &State) -> Result<Command, ControlError>;
+    /// blocking). Non-finite input → `Err` for that tick; a state with another joint count than
+    /// the plant → [`ControlError::Joints`]; never returns a non-finite command.
+    fn update_joints(&mut self, state: &JointsState) -> Result<JointsCommand, ControlError>;
 
     /// Called when the law stops being the active one.
     fn deactivate(&mut self) {}
 
-    /// The torque-feedback gain `K` in `u = −K·(x − x_target)`, if the law has one.
+    /// The one-joint torque-feedback gain `[K₁, K₂]`, if the law has one and has one joint.
     fn gain(&self) -> Option<[f64; 2]> {
+        self.gain_matrix()
+            .filter(|k| k.shape() == (1, 2))
+            .map(|k| [k[(0, 0)], k[(0, 1)]])
+    }
+
+    /// The torque-feedback gain `K` (`N × 2N`) in `u = −K·(x − x_target)`, if the law has one.
+    fn gain_matrix(&self) -> Option<&DMatrix<f64>> {
         None
     }
 
@@ -352,186 +375,10 @@ pub trait Controller: Send {
     }
 }
 
-#[inline]
-fn check_state(state: &State) -> Result<(), ControlError> {
-    if !state.stamp_s.is_finite() {
-        return Err(ControlError::NonFiniteState { field: "stamp_s" });
-    }
-    if !state.position_rad.is_finite() {
-        return Err(ControlError::NonFiniteState {
-            field: "position_rad",
-        });
-    }
-    if !state.velocity_rad_s.is_finite() {
-        return Err(ControlError::NonFiniteState {
-            field: "velocity_rad_s",
-        });
-    }
-    Ok(())
-}
-
-/// `lqr` and `gains`: `u = −K·(x − [target, 0])`, optionally clamped.
-#[derive(Debug, Clone)]
-pub struct StateFeedback {
-    law: Law,
-    params: LawParams,
-    k: [f64; 2],
-    poles: Vec<(f64, f64)>,
-}
-
-impl StateFeedback {
-    fn new(law: Law) -> Self {
-        Self {
-            law,
-            params: LawParams::default(),
-            k: [0.0, 0.0],
-            poles: Vec::new(),
-        }
-    }
-}
-
-impl Controller for StateFeedback {
-    fn law(&self) -> Law {
-        self.law
-    }
-
-    fn configure(&mut self, params: &LawParams) -> Result<(), ControlError> {
-        params.validate(self.law)?;
-        let k = match self.law {
-            Law::Lqr => lqr_gain(params)?.0,
-            _ => params.k,
-        };
-        let d = params.plant.discretise(params.period_s)?;
-        let kd = DMatrix::from_row_slice(1, 2, &k);
-        let cl = d.a_dyn() - d.b_dyn() * kd;
-        let poles = crate::lqr::eigenvalues(&cl)
-            .into_iter()
-            .map(|z| (z.re, z.im))
-            .collect();
-        self.params = *params;
-        self.k = k;
-        self.poles = poles;
-        Ok(())
-    }
-
-    /// Stateless: nothing to prepare, so the first command is already bumpless.
-    fn activate(&mut self, _state: &State) {}
-
-    #[inline]
-    fn update(&mut self, state: &State) -> Result<Command, ControlError> {
-        check_state(state)?;
-        let e = state.position_rad - self.params.target_rad;
-        let mut u = -(self.k[0] * e + self.k[1] * state.velocity_rad_s);
-        if let Some(l) = self.params.torque_limit_nm {
-            u = u.clamp(-l, l);
-        }
-        if !u.is_finite() {
-            return Err(ControlError::NonFiniteCommand);
-        }
-        Ok(Command::Torque { torque_nm: u })
-    }
-
-    fn deactivate(&mut self) {}
-
-    fn gain(&self) -> Option<[f64; 2]> {
-        Some(self.k)
-    }
-
-    fn describe(&self) -> Vec<(&'static str, String)> {
-        let poles: Vec<String> = self
-            .poles
-            .iter()
-            .map(|(re, im)| format!("{re:.9}{im:+.9}i (|{:.9}|)", re.hypot(*im)))
-            .collect();
-        vec![
-            ("law", self.law.to_string()),
-            ("k", format!("[{:.9}, {:.9}]", self.k[0], self.k[1])),
-            ("target_rad", format!("{}", self.params.target_rad)),
-            (
-                "torque_limit_nm",
-                self.params
-                    .torque_limit_nm
-                    .map_or("none".to_string(), |l| l.to_string()),
-            ),
-            ("period_s", format!("{}", self.params.period_s)),
-            ("plant", self.params.plant.name().to_string()),
-            ("closed_loop_poles", poles.join(", ")),
-        ]
-    }
-}
-
-/// `servo`: ODE joint motor with `v = s·(q_d − q_c)`.
-#[derive(Debug, Clone)]
-pub struct Servo {
-    params: LawParams,
-}
-
-impl Controller for Servo {
-    fn law(&self) -> Law {
-        Law::Servo
-    }
-
-    fn configure(&mut self, params: &LawParams) -> Result<(), ControlError> {
-        params.validate(Law::Servo)?;
-        self.params = *params;
-        Ok(())
-    }
-
-    #[inline]
-    fn update(&mut self, state: &State) -> Result<Command, ControlError> {
-        check_state(state)?;
-        let v = self.params.s_per_s * (self.params.target_rad - state.position_rad);
-        if !v.is_finite() {
-            return Err(ControlError::NonFiniteCommand);
-        }
-        Ok(Command::Motor {
-            velocity_rad_s: v,
-            max_torque_nm: self.params.servo_max_torque_nm,
-        })
-    }
-
-    fn describe(&self) -> Vec<(&'static str, String)> {
-        let p = &self.params;
-        vec![
-            ("law", "servo".to_string()),
-            ("s_per_s", format!("{}", p.s_per_s)),
-            ("s_times_h", format!("{}", p.s_per_s * p.period_s)),
-            ("pole", format!("{}", 1.0 - p.s_per_s * p.period_s)),
-            ("max_torque_nm", format!("{}", p.servo_max_torque_nm)),
-            ("target_rad", format!("{}", p.target_rad)),
-        ]
-    }
-}
-
-/// `open_loop`: zero torque.
-#[derive(Debug, Clone, Default)]
-pub struct OpenLoop;
-
-impl Controller for OpenLoop {
-    fn law(&self) -> Law {
-        Law::OpenLoop
-    }
-
-    fn configure(&mut self, params: &LawParams) -> Result<(), ControlError> {
-        params.validate(Law::OpenLoop)
-    }
-
-    #[inline]
-    fn update(&mut self, state: &State) -> Result<Command, ControlError> {
-        check_state(state)?;
-        Ok(Command::Torque { torque_nm: 0.0 })
-    }
-}
-
-/// Create and configure the law `law` with `params` (validated).
+/// Create and configure the law `law` with the one-joint `params` (validated).
 pub fn build(law: Law, params: &LawParams) -> Result<Box<dyn Controller>, ControlError> {
-    let mut c: Box<dyn Controller> = match law {
-        Law::Lqr | Law::Gains => Box::new(StateFeedback::new(law)),
-        Law::Servo => Box::new(Servo { params: *params }),
-        Law::OpenLoop => Box::new(OpenLoop),
-    };
-    c.configure(params)?;
-    Ok(c)
+    params.plant.validate()?;
+    build_joints(law, &params.to_joints())
 }
 
 #[cfg(test)]

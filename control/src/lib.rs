@@ -3,17 +3,22 @@
 //! Pure Rust, no ROS dependency.
 //!
 //! Conventions are stated once, where they live: state order, units and the sign of `u` in
-//! [`model`]; the LQR sign convention `u = −K·x` in [`lqr`]; the law lifecycle and the torque /
+//! [`model`] (one joint) and [`joints`] / [`mechanical`] (N joints); the LQR sign convention `u = −K·x` in [`lqr`]; the law lifecycle and the torque /
 //! motor commands in [`law`]; the per-tick prediction (impulse, delay) in [`theory`].
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod expm;
+pub mod joints;
 pub mod law;
 pub mod lqr;
+pub mod mechanical;
 pub mod model;
 pub mod theory;
 
+pub use joints::{Joints, JointsCommand, JointsState, MAX_JOINTS};
 pub use law::{build, Command, ControlError, Controller, Law, LawParams, State};
+pub use law::{build_joints, JointsParams};
 pub use lqr::{dlqr, Lqr, LqrError};
-pub use model::{zoh, Plant, ScenarioKind, UnknownScenario};
+pub use mechanical::Mechanical;
+pub use model::{zoh, DesignModel, Plant, ScenarioKind, UnknownScenario};

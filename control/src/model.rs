@@ -21,11 +21,26 @@
 //! physical (`m = l = 1`, `g = 9.81`) `A_d = [[1.00545, 0.03339], [0.32759, 1.00545]]`,
 //! `B_d = [0.000556, 0.03339]`. The paper prints `B_d = [0.005, 0.033]`: its first entry is wrong,
 //! ZOH gives ≈ `h²/2 = 0.000556`.
+//!
+//! # Design models
+//! A law's gain can be designed on either per-tick map ([`DesignModel`]): `zoh` (the default,
+//! the exact sampled continuous plant) or `ode`, the map of what the simulator really integrates:
+//! `substeps` steps of semi-implicit Euler with `h = period / substeps` ([`semi_implicit_euler`]).
+//! For the ankle with one step per tick that map has `B_d = [h²b, hb]` instead of ZOH's
+//! `≈ [h²b/2, hb]`.
+//!
+//! The one-joint plants are the `N = 1` case of [`crate::mechanical::Mechanical`]
+//! ([`Plant::mechanical`]); the N-joint conventions are in [`crate::joints`].
 
 use nalgebra::{DMatrix, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::expm::{expm, ExpmError};
+use crate::mechanical::{LinearDiscrete, Mechanical};
+
+/// Largest number of integrator steps per period of the [`DesignModel::Ode`] map (the
+/// simulator's own bound on `substeps`).
+pub const MAX_DESIGN_SUBSTEPS: u32 = 100_000;
 
 /// Default control period: 30 Hz.
 pub const DEFAULT_PERIOD_S: f64 = 1.0 / 30.0;
@@ -98,6 +113,56 @@ impl std::str::FromStr for ScenarioKind {
     }
 }
 
+/// Which per-tick map a gain is designed on (and `theory` predicts with); see the module docs.
+/// The names `zoh` / `ode` are those of every command line (`--design-model`) and parameter.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum DesignModel {
+    /// Zero-order hold of the continuous plant.
+    #[default]
+    Zoh,
+    /// `substeps` steps of semi-implicit Euler per period, as ODE integrates.
+    Ode,
+}
+
+impl DesignModel {
+    /// Both models, in the order the help texts list them.
+    pub const ALL: [DesignModel; 2] = [DesignModel::Zoh, DesignModel::Ode];
+
+    /// The name on the command line and in parameters: `zoh` or `ode`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DesignModel::Zoh => "zoh",
+            DesignModel::Ode => "ode",
+        }
+    }
+}
+
+impl std::fmt::Display for DesignModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A design-model name that is neither `zoh` nor `ode`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown design model '{0}' (zoh | ode)")]
+pub struct UnknownDesignModel(pub String);
+
+impl std::str::FromStr for DesignModel {
+    type Err = UnknownDesignModel;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        DesignModel::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownDesignModel(s.to_owned()))
+    }
+}
+
 fn default_mass() -> f64 {
     1.0
 }
@@ -167,6 +232,15 @@ pub struct Discrete {
 }
 
 impl Discrete {
+    /// The one-joint (2-state, 1-input) discrete model of `d`.
+    fn from_linear(d: &LinearDiscrete) -> Self {
+        Discrete {
+            a: Matrix2::from_iterator(d.a.iter().copied()),
+            b: Vector2::new(d.b[(0, 0)], d.b[(1, 0)]),
+            period_s: d.period_s,
+        }
+    }
+
     /// `A_d` as a dynamic matrix (for [`crate::lqr::dlqr`]).
     pub fn a_dyn(&self) -> DMatrix<f64> {
         DMatrix::from_iterator(2, 2, self.a.iter().copied())
@@ -256,36 +330,57 @@ impl Plant {
         Ok(())
     }
 
-    /// The continuous model (see the module docs).
-    pub fn continuous(&self) -> Continuous {
-        match *self {
+    /// The plant as the `N = 1` case of the mechanical model: `θ̈ = a·θ + b·u` with
+    /// `a = g/l, b = 1/(m l²)` (ankle) or `a = 0` (falling body), written directly so that the
+    /// numbers are exactly those of the formulas in the module docs.
+    pub fn mechanical(&self) -> Mechanical {
+        let (a, b) = match *self {
             Plant::Ankle {
                 mass_kg,
                 length_m,
                 gravity_m_s2,
-            } => Continuous {
-                a: Matrix2::new(0.0, 1.0, gravity_m_s2 / length_m, 0.0),
-                b: Vector2::new(0.0, 1.0 / (mass_kg * length_m * length_m)),
-            },
-            Plant::FallingBody { b } => Continuous {
-                a: Matrix2::new(0.0, 1.0, 0.0, 0.0),
-                b: Vector2::new(0.0, b),
-            },
+            } => (
+                gravity_m_s2 / length_m,
+                1.0 / (mass_kg * length_m * length_m),
+            ),
+            Plant::FallingBody { b } => (0.0, b),
+        };
+        let one = |x: f64| DMatrix::from_element(1, 1, x);
+        Mechanical {
+            name: self.name().to_string(),
+            stiffness: one(a),
+            damping: one(0.0),
+            input: one(b),
+        }
+    }
+
+    /// The continuous model (see the module docs).
+    pub fn continuous(&self) -> Continuous {
+        let c = self.mechanical().continuous();
+        Continuous {
+            a: Matrix2::from_iterator(c.a.iter().copied()),
+            b: Vector2::new(c.b[(0, 0)], c.b[(1, 0)]),
         }
     }
 
     /// Zero-order-hold discretisation at `period_s`.
     pub fn discretise(&self, period_s: f64) -> Result<Discrete, ModelError> {
+        self.discretise_with(period_s, DesignModel::Zoh, 1)
+    }
+
+    /// The per-tick map of `design_model` at `period_s` (`substeps` semi-implicit Euler steps per
+    /// period for [`DesignModel::Ode`]).
+    pub fn discretise_with(
+        &self,
+        period_s: f64,
+        design_model: DesignModel,
+        substeps: u32,
+    ) -> Result<Discrete, ModelError> {
         self.validate()?;
-        let c = self.continuous();
-        let a = DMatrix::from_iterator(2, 2, c.a.iter().copied());
-        let b = DMatrix::from_column_slice(2, 1, c.b.as_slice());
-        let (ad, bd) = zoh(&a, &b, period_s)?;
-        Ok(Discrete {
-            a: Matrix2::from_iterator(ad.iter().copied()),
-            b: Vector2::new(bd[(0, 0)], bd[(1, 0)]),
-            period_s,
-        })
+        let d = self
+            .mechanical()
+            .discretise(period_s, design_model, substeps)?;
+        Ok(Discrete::from_linear(&d))
     }
 }
 
@@ -327,6 +422,76 @@ pub fn zoh(
         e.view((0, 0), (n, n)).into_owned(),
         e.view((0, n), (n, m)).into_owned(),
     ))
+}
+
+/// The per-period map of `substeps` semi-implicit (symplectic) Euler steps of
+/// `ẋ = A x + B u`, `x = [q, q̇]` (ODE's integrator, `u` held over the period): with
+/// `h = period_s / substeps` each step is `q̇ ← q̇ + h·(A_q q + A_v q̇ + B_v u)`, then
+/// `q ← q + h·q̇`, i.e. `Φ = [[I + h²A_q, hI + h²A_v], [hA_q, I + hA_v]]`,
+/// `Γ = [[h²B_v], [hB_v]]`. Returns `(A_d, B_d) = (Φⁿ, Σₖ₌₀ⁿ⁻¹ ΦᵏΓ)`.
+///
+/// `A` must be `2N × 2N` of the mechanical form `[[0, I], [A_q, A_v]]` and `B` `2N × m` with zero
+/// upper rows (see [`crate::mechanical`]); anything else is a [`ModelError::Dimension`].
+pub fn semi_implicit_euler(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    period_s: f64,
+    substeps: u32,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+    if !(period_s.is_finite() && period_s > 0.0) {
+        return Err(ModelError::InvalidParameter {
+            field: "period_s",
+            reason: format!("must be finite and > 0, got {period_s}"),
+        });
+    }
+    if !(1..=MAX_DESIGN_SUBSTEPS).contains(&substeps) {
+        return Err(ModelError::InvalidParameter {
+            field: "substeps",
+            reason: format!("must be in 1..={MAX_DESIGN_SUBSTEPS}, got {substeps}"),
+        });
+    }
+    let nx = a.nrows();
+    if a.ncols() != nx || nx % 2 != 0 || nx == 0 || b.nrows() != nx {
+        return Err(ModelError::Dimension(format!(
+            "semi-implicit Euler needs A 2Nx2N and B 2Nxm, got {}x{} and {}x{}",
+            a.nrows(),
+            a.ncols(),
+            b.nrows(),
+            b.ncols()
+        )));
+    }
+    let n = nx / 2;
+    let m = b.ncols();
+    let mechanical = a.view((0, 0), (n, n)).iter().all(|&x| x == 0.0)
+        && a.view((0, n), (n, n)) == DMatrix::<f64>::identity(n, n)
+        && b.view((0, 0), (n, m)).iter().all(|&x| x == 0.0);
+    if !mechanical {
+        return Err(ModelError::Dimension(
+            "semi-implicit Euler needs A = [[0, I], [A_q, A_v]] and B = [[0], [B_v]]".into(),
+        ));
+    }
+    let h = period_s / f64::from(substeps);
+    let aq = a.view((n, 0), (n, n));
+    let av = a.view((n, n), (n, n));
+    let bv = b.view((n, 0), (n, m));
+    let ident = DMatrix::<f64>::identity(n, n);
+    let mut phi = DMatrix::<f64>::zeros(nx, nx);
+    phi.view_mut((0, 0), (n, n))
+        .copy_from(&(&ident + aq * (h * h)));
+    phi.view_mut((0, n), (n, n))
+        .copy_from(&(&ident * h + av * (h * h)));
+    phi.view_mut((n, 0), (n, n)).copy_from(&(aq * h));
+    phi.view_mut((n, n), (n, n)).copy_from(&(&ident + av * h));
+    let mut gamma = DMatrix::<f64>::zeros(nx, m);
+    gamma.view_mut((0, 0), (n, m)).copy_from(&(bv * (h * h)));
+    gamma.view_mut((n, 0), (n, m)).copy_from(&(bv * h));
+    let mut ad = DMatrix::<f64>::identity(nx, nx);
+    let mut bd = DMatrix::<f64>::zeros(nx, m);
+    for _ in 0..substeps {
+        bd = &phi * bd + &gamma;
+        ad = &phi * ad;
+    }
+    Ok((ad, bd))
 }
 
 #[cfg(test)]
@@ -447,5 +612,109 @@ mod tests {
         assert_eq!(p, Plant::FallingBody { b: 3.0 });
         let s = serde_json::to_string(&Plant::default()).unwrap();
         assert_eq!(serde_json::from_str::<Plant>(&s).unwrap(), Plant::default());
+    }
+
+    #[test]
+    fn ode_map_one_substep_is_semi_implicit_euler() {
+        for plant in [Plant::ankle_physical(), Plant::FallingBody { b: -2.5 }] {
+            let c = plant.mechanical();
+            let (w2, b) = (c.stiffness[(0, 0)], c.input[(0, 0)]);
+            let d = plant.discretise_with(H, DesignModel::Ode, 1).unwrap();
+            // The README's input vector of one ODE step per tick: [h²b, hb].
+            assert_eq!(d.b[0], H * H * b);
+            assert_eq!(d.b[1], H * b);
+            assert_eq!(d.a[(0, 0)], 1.0 + H * H * w2);
+            assert_eq!(d.a[(0, 1)], H);
+            assert_eq!(d.a[(1, 0)], H * w2);
+            assert_eq!(d.a[(1, 1)], 1.0);
+            // ZOH's first entry is about half of it.
+            let z = plant.discretise(H).unwrap();
+            assert!((z.b[0] / d.b[0] - 0.5).abs() < 1e-2);
+        }
+    }
+
+    #[test]
+    fn ode_map_substeps_compose_and_converge_to_zoh() {
+        let p = Plant::ankle_physical();
+        let one = p.discretise_with(H / 3.0, DesignModel::Ode, 1).unwrap();
+        let three = p.discretise_with(H, DesignModel::Ode, 3).unwrap();
+        // Three steps of h/3 = the one-step map applied three times.
+        let a3 = one.a * one.a * one.a;
+        let b3 = one.a * one.a * one.b + one.a * one.b + one.b;
+        assert!((three.a - a3).amax() < 1e-15 && (three.b - b3).amax() < 1e-17);
+        let zoh = p.discretise(H).unwrap();
+        let fine = p.discretise_with(H, DesignModel::Ode, 10_000).unwrap();
+        assert!(
+            (fine.a - zoh.a).amax() < 1e-5,
+            "{}",
+            (fine.a - zoh.a).amax()
+        );
+        assert!((fine.b - zoh.b).amax() < 1e-6);
+        assert!(matches!(
+            p.discretise_with(H, DesignModel::Ode, 0),
+            Err(ModelError::InvalidParameter {
+                field: "substeps",
+                ..
+            })
+        ));
+        let not_mech = DMatrix::from_element(2, 2, 1.0);
+        assert!(matches!(
+            semi_implicit_euler(&not_mech, &DMatrix::zeros(2, 1), H, 1),
+            Err(ModelError::Dimension(_))
+        ));
+    }
+
+    #[test]
+    fn design_model_names_round_trip() {
+        for k in DesignModel::ALL {
+            assert_eq!(k.to_string().parse::<DesignModel>().unwrap(), k);
+            assert_eq!(serde_json::to_string(&k).unwrap(), format!("\"{k}\""));
+            use clap::ValueEnum;
+            assert_eq!(DesignModel::from_str(k.name(), false).unwrap(), k);
+        }
+        assert_eq!(DesignModel::default(), DesignModel::Zoh);
+        let e = "rk4".parse::<DesignModel>().unwrap_err();
+        assert!(e.to_string().contains("'rk4'"), "{e}");
+    }
+
+    /// The one-joint plants through the N-joint code give the numbers of the direct 2×2
+    /// formulas: `A = [[0, 1], [a, 0]]`, `B = [0, b]` and the ZOH of exactly those matrices.
+    #[test]
+    fn one_joint_plants_are_the_n1_case_exactly() {
+        let plants = [
+            Plant::ankle_physical(),
+            Plant::ankle_normalised(),
+            Plant::Ankle {
+                mass_kg: 2.0,
+                length_m: 0.5,
+                gravity_m_s2: 9.81,
+            },
+            Plant::FallingBody { b: -2.5 },
+            Plant::FallingBody { b: 3.0 },
+        ];
+        for p in plants {
+            let (a21, b2) = match p {
+                Plant::Ankle {
+                    mass_kg,
+                    length_m,
+                    gravity_m_s2,
+                } => (
+                    gravity_m_s2 / length_m,
+                    1.0 / (mass_kg * length_m * length_m),
+                ),
+                Plant::FallingBody { b } => (0.0, b),
+            };
+            let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, a21, 0.0]);
+            let b = DMatrix::from_row_slice(2, 1, &[0.0, b2]);
+            let c = p.continuous();
+            assert_eq!(c.a, Matrix2::from_iterator(a.iter().copied()));
+            assert_eq!(c.b, Vector2::new(0.0, b2));
+            for h in [H, 0.01, 0.1] {
+                let (ad, bd) = zoh(&a, &b, h).unwrap();
+                let d = p.discretise(h).unwrap();
+                assert_eq!(d.a_dyn(), ad, "{p:?} h={h}");
+                assert_eq!(d.b_dyn(), bd, "{p:?} h={h}");
+            }
+        }
     }
 }

@@ -5,7 +5,8 @@
 //!
 //! `x[n+1] = A_d x[n] + B_d (u_law[n] + u_impulse[n])`,
 //!
-//! with `A_d, B_d` the ZOH discretisation of the plant ([`crate::model`]). The impulse is an
+//! with `A_d, B_d` the plant's per-tick map of the parameters' design model ([`crate::model`]:
+//! the ZOH by default, or the simulator's semi-implicit Euler steps). The impulse is an
 //! extra torque (N·m) held for the one tick `n = 0`, on top of the law, exactly as the simulator
 //! applies `/impulse` (its angular impulse is `torque × h`). `u_law[n]` is produced by the real
 //! law code ([`crate::law::build`] then `update`), so the target and the torque limit are
@@ -22,13 +23,20 @@
 //! `[x[n]; u[n]; …; u[n+d−1]]` with matrix `[[A, B, 0…], [0, 0, I…], …, [−K, 0, …]]`, so for the
 //! paper's `K = [320, 25]` on the physical ankle `max |λ|` is 0.5857 without delay and 1.1045
 //! (unstable) with one tick (normalised ankle: 0.5868 and 1.1081).
+//!
+//! # N joints
+//! [`predict_joints`] is the prediction for an N-joint [`crate::mechanical::Mechanical`] plant:
+//! `x`, `u`, the impulse and `K` are per joint (`x = [q, q̇]`, an `N`-vector impulse, `K` `N × 2N`,
+//! the delay states `N` inputs each). [`predict`] is its one-joint case, with the one-joint
+//! [`Prediction`] layout.
 
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 
-use crate::law::{build, lqr_gain, Command, ControlError, Law, LawParams, State};
+use crate::joints::{Joints, JointsCommand, JointsState};
+use crate::law::{build_joints, lqr_gain_joints, ControlError, JointsParams, Law, LawParams};
 use crate::lqr::eigenvalues;
-use crate::model::Plant;
+use crate::model::{DesignModel, Plant};
 
 /// Largest supported delay.
 pub const MAX_DELAY_TICKS: usize = 100;
@@ -116,6 +124,12 @@ pub struct Prediction {
     pub plant: Plant,
     /// Period h (s).
     pub period_s: f64,
+    /// The per-tick map of the gain and the prediction; absent (`zoh`) by default.
+    #[serde(skip_serializing_if = "is_zoh")]
+    pub design_model: DesignModel,
+    /// Semi-implicit Euler steps per period (`ode` design model only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub design_substeps: Option<u32>,
     /// Delay (ticks).
     pub delay_ticks: usize,
     /// Impulse (N·m, tick 0).
@@ -126,9 +140,9 @@ pub struct Prediction {
     pub a_c: [[f64; 2]; 2],
     /// Continuous B.
     pub b_c: [f64; 2],
-    /// ZOH A_d (row-major).
+    /// Discrete A_d (row-major) of the design model.
     pub a_d: [[f64; 2]; 2],
-    /// ZOH B_d.
+    /// Discrete B_d of the design model.
     pub b_d: [f64; 2],
     /// Torque-feedback gain (`lqr`, `gains`), `[0, 0]` for `open_loop`, `None` for the servo.
     pub k: Option<[f64; 2]>,
@@ -144,8 +158,97 @@ pub struct Prediction {
     pub samples: Vec<Sample>,
 }
 
-/// Poles of `x[n+1] = A x[n] + B u[n]`, `u[n] = −K x[n−d]` (augmented with `d` input states).
-/// `a`: `n×n`, `b`: `n×1`, `k`: `1×n`.
+fn is_zoh(d: &DesignModel) -> bool {
+    *d == DesignModel::Zoh
+}
+
+/// What to predict for an N-joint plant (the N-joint [`PredictionSpec`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointsPredictionSpec {
+    /// The law.
+    pub law: Law,
+    /// Its parameters (plant, period, gains, …).
+    pub params: JointsParams,
+    /// Impulse torque per joint (N·m) applied during tick 0 only.
+    pub impulse_nm: Joints,
+    /// Duration (s); `round(seconds / h)` ticks are predicted after tick 0.
+    pub seconds: f64,
+    /// Ticks between the state a command answers and the tick it is applied.
+    pub delay_ticks: usize,
+    /// Initial angles `q[0]` (rad); `q̇[0] = 0`.
+    pub theta0_rad: Joints,
+}
+
+/// One predicted tick of an N-joint plant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct JointsSample {
+    /// Tick index n.
+    pub tick: usize,
+    /// `n·h` (s).
+    pub t_s: f64,
+    /// `q[n]` (rad).
+    pub position_rad: Joints,
+    /// `q̇[n]` (rad/s).
+    pub velocity_rad_s: Joints,
+    /// Law torques applied during tick n (N·m); `None` for the servo.
+    pub torque_nm: Option<Joints>,
+    /// Impulse torques applied during tick n (N·m).
+    pub impulse_nm: Joints,
+    /// Motor target velocities applied during tick n (servo only).
+    pub motor_velocity_rad_s: Option<Joints>,
+}
+
+/// A full N-joint prediction: model, gain, poles and samples. Matrices are lists of rows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JointsPrediction {
+    /// The plant's name.
+    pub plant: String,
+    /// Number of joints N.
+    pub joints: usize,
+    /// The law.
+    pub law: Law,
+    /// Period h (s).
+    pub period_s: f64,
+    /// The per-tick map of the gain and the prediction.
+    pub design_model: DesignModel,
+    /// Semi-implicit Euler steps per period (1 for the ZOH).
+    pub design_substeps: u32,
+    /// Delay (ticks).
+    pub delay_ticks: usize,
+    /// Impulse per joint (N·m, tick 0).
+    pub impulse_nm: Joints,
+    /// Initial angles (rad).
+    pub theta0_rad: Joints,
+    /// Continuous A (`2N × 2N`).
+    pub a_c: Vec<Vec<f64>>,
+    /// Continuous B (`2N × N`).
+    pub b_c: Vec<Vec<f64>>,
+    /// Discrete A_d (`2N × 2N`).
+    pub a_d: Vec<Vec<f64>>,
+    /// Discrete B_d (`2N × N`).
+    pub b_d: Vec<Vec<f64>>,
+    /// Torque-feedback gain (`N × 2N`; zero for `open_loop`), `None` for the servo.
+    pub k: Option<Vec<Vec<f64>>>,
+    /// Servo gain per joint (1/s), servo only.
+    pub s_per_s: Option<Joints>,
+    /// Linear closed-loop poles including the delay states.
+    pub poles: Vec<Pole>,
+    /// `max |λ|`.
+    pub spectral_radius: f64,
+    /// `spectral_radius < 1`.
+    pub stable: bool,
+    /// Per-tick prediction, ticks `0..=N`.
+    pub samples: Vec<JointsSample>,
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+/// Poles of `x[n+1] = A x[n] + B u[n]`, `u[n] = −K x[n−d]` (augmented with `d` input vectors).
+/// `a`: `n×n`, `b`: `n×m`, `k`: `m×n`.
 pub fn closed_loop_poles(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -153,26 +256,30 @@ pub fn closed_loop_poles(
     delay_ticks: usize,
 ) -> Vec<Complex<f64>> {
     let n = a.nrows();
+    let m = b.ncols();
     let d = delay_ticks;
     if d == 0 {
         return eigenvalues(&(a - b * k));
     }
-    let size = n + d;
-    let mut m = DMatrix::<f64>::zeros(size, size);
-    m.view_mut((0, 0), (n, n)).copy_from(a);
-    m.view_mut((0, n), (n, 1)).copy_from(b);
+    let size = n + m * d;
+    let mut big = DMatrix::<f64>::zeros(size, size);
+    big.view_mut((0, 0), (n, n)).copy_from(a);
+    big.view_mut((0, n), (n, m)).copy_from(b);
     for j in 0..d - 1 {
-        m[(n + j, n + j + 1)] = 1.0;
+        for i in 0..m {
+            big[(n + j * m + i, n + (j + 1) * m + i)] = 1.0;
+        }
     }
-    m.view_mut((n + d - 1, 0), (1, n)).copy_from(&(-k));
-    eigenvalues(&m)
+    big.view_mut((n + (d - 1) * m, 0), (m, n)).copy_from(&(-k));
+    eigenvalues(&big)
 }
 
 fn spec_error(field: &'static str, reason: String) -> ControlError {
     ControlError::InvalidParameter { field, reason }
 }
 
-/// Predict the run described by `spec` (see the module docs).
+/// Predict the one-joint run described by `spec` (see the module docs): the `N = 1` case of
+/// [`predict_joints`].
 pub fn predict(spec: &PredictionSpec) -> Result<Prediction, ControlError> {
     let p = &spec.params;
     p.validate(spec.law)?;
@@ -186,6 +293,78 @@ pub fn predict(spec: &PredictionSpec) -> Result<Prediction, ControlError> {
         return Err(spec_error(
             "theta0_rad",
             format!("must be finite, got {}", spec.theta0_rad),
+        ));
+    }
+    let pr = predict_joints(&JointsPredictionSpec {
+        law: spec.law,
+        params: p.to_joints(),
+        impulse_nm: Joints::one(spec.impulse_nm),
+        seconds: spec.seconds,
+        delay_ticks: spec.delay_ticks,
+        theta0_rad: Joints::one(spec.theta0_rad),
+    })?;
+    Ok(Prediction::from_joints(p.plant, &pr))
+}
+
+impl Prediction {
+    /// The one-joint layout of the prediction `pr` of the one-joint `plant` (`pr.joints == 1`;
+    /// a joint beyond the first is ignored).
+    pub fn from_joints(plant: Plant, pr: &JointsPrediction) -> Self {
+        let m22 = |m: &[Vec<f64>]| [[m[0][0], m[0][1]], [m[1][0], m[1][1]]];
+        let col = |m: &[Vec<f64>]| [m[0][0], m[1][0]];
+        Prediction {
+            scenario: plant.name(),
+            law: pr.law,
+            plant,
+            period_s: pr.period_s,
+            design_model: pr.design_model,
+            design_substeps: (pr.design_model == DesignModel::Ode).then_some(pr.design_substeps),
+            delay_ticks: pr.delay_ticks,
+            impulse_nm: pr.impulse_nm[0],
+            theta0_rad: pr.theta0_rad[0],
+            a_c: m22(&pr.a_c),
+            b_c: col(&pr.b_c),
+            a_d: m22(&pr.a_d),
+            b_d: col(&pr.b_d),
+            k: pr.k.as_ref().map(|k| [k[0][0], k[0][1]]),
+            s_per_s: pr.s_per_s.map(|s| s[0]),
+            poles: pr.poles.clone(),
+            spectral_radius: pr.spectral_radius,
+            stable: pr.stable,
+            samples: pr
+                .samples
+                .iter()
+                .map(|s| Sample {
+                    tick: s.tick,
+                    t_s: s.t_s,
+                    theta_rad: s.position_rad[0],
+                    velocity_rad_s: s.velocity_rad_s[0],
+                    torque_nm: s.torque_nm.map(|t| t[0]),
+                    impulse_nm: s.impulse_nm[0],
+                    motor_velocity_rad_s: s.motor_velocity_rad_s.map(|v| v[0]),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Predict the N-joint run described by `spec` (see the module docs).
+pub fn predict_joints(spec: &JointsPredictionSpec) -> Result<JointsPrediction, ControlError> {
+    let p = &spec.params;
+    p.validate(spec.law)?;
+    let nj = p.joints();
+    spec.impulse_nm.expect_len(nj)?;
+    spec.theta0_rad.expect_len(nj)?;
+    if !spec.impulse_nm.is_finite() {
+        return Err(spec_error(
+            "impulse_nm",
+            format!("must be finite, got {:?}", spec.impulse_nm),
+        ));
+    }
+    if !spec.theta0_rad.is_finite() {
+        return Err(spec_error(
+            "theta0_rad",
+            format!("must be finite, got {:?}", spec.theta0_rad),
         ));
     }
     if !(spec.seconds.is_finite() && spec.seconds >= 0.0) {
@@ -210,44 +389,43 @@ pub fn predict(spec: &PredictionSpec) -> Result<Prediction, ControlError> {
     let ticks = ticks_f as usize;
     let h = p.period_s;
     let cont = p.plant.continuous();
-    let disc = p.plant.discretise(h)?;
+    let disc = p.plant.discretise(h, p.design_model, p.design_substeps)?;
     let d = spec.delay_ticks;
 
     let (k, s_per_s, poles) = match spec.law {
         Law::Servo => {
-            let a = DMatrix::from_element(1, 1, 1.0);
-            let b = DMatrix::from_element(1, 1, h);
-            let kk = DMatrix::from_element(1, 1, p.s_per_s);
+            let a = DMatrix::identity(nj, nj);
+            let b = DMatrix::identity(nj, nj) * h;
+            let kk =
+                DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(p.s_per_s.as_slice()));
             (None, Some(p.s_per_s), closed_loop_poles(&a, &b, &kk, d))
         }
-        Law::OpenLoop => (Some([0.0, 0.0]), None, eigenvalues(&disc.a_dyn())),
+        Law::OpenLoop => (Some(DMatrix::zeros(nj, 2 * nj)), None, eigenvalues(&disc.a)),
         Law::Lqr | Law::Gains => {
             let k = if spec.law == Law::Lqr {
-                lqr_gain(p)?.0
+                lqr_gain_joints(p)?.k
             } else {
-                p.k
+                p.k.clone()
             };
-            let kk = DMatrix::from_row_slice(1, 2, &k);
-            (
-                Some(k),
-                None,
-                closed_loop_poles(&disc.a_dyn(), &disc.b_dyn(), &kk, d),
-            )
+            let poles = closed_loop_poles(&disc.a, &disc.b, &k, d);
+            (Some(k), None, poles)
         }
     };
     let poles: Vec<Pole> = poles.into_iter().map(Pole::from).collect();
     let spectral_radius = poles.iter().map(|z| z.abs).fold(0.0, f64::max);
 
-    let mut law = build(spec.law, p)?;
-    let x0 = State {
+    let mut law = build_joints(spec.law, p)?;
+    let x0 = JointsState {
         stamp_s: 0.0,
         position_rad: spec.theta0_rad,
-        velocity_rad_s: 0.0,
+        velocity_rad_s: Joints::filled(nj, 0.0)?,
     };
-    law.activate(&x0);
-    let mut history: Vec<State> = Vec::with_capacity(ticks + 1);
+    law.activate_joints(&x0);
+    let zero = Joints::filled(nj, 0.0)?;
+    let mut history: Vec<JointsState> = Vec::with_capacity(ticks + 1);
     let mut samples = Vec::with_capacity(ticks + 1);
     let mut x = x0;
+    let mut next = [0.0; 2 * crate::joints::MAX_JOINTS];
     for n in 0..=ticks {
         x.stamp_s = n as f64 * h;
         if !(x.position_rad.is_finite() && x.velocity_rad_s.is_finite()) {
@@ -257,64 +435,84 @@ pub fn predict(spec: &PredictionSpec) -> Result<Prediction, ControlError> {
             ));
         }
         history.push(x);
-        let impulse = if n == 0 { spec.impulse_nm } else { 0.0 };
+        let impulse = if n == 0 { spec.impulse_nm } else { zero };
         let cmd = if n >= d {
-            Some(law.update(&history[n - d])?)
+            Some(law.update_joints(&history[n - d])?)
         } else {
             None
         };
         let (torque, motor) = match (spec.law, cmd) {
-            (Law::Servo, Some(Command::Motor { velocity_rad_s, .. })) => {
+            (Law::Servo, Some(JointsCommand::Motor { velocity_rad_s, .. })) => {
                 (None, Some(velocity_rad_s))
             }
-            (Law::Servo, _) => (None, Some(0.0)),
-            (_, Some(Command::Torque { torque_nm })) => (Some(torque_nm), None),
-            (_, _) => (Some(0.0), None),
+            (Law::Servo, _) => (None, Some(zero)),
+            (_, Some(JointsCommand::Torque { torque_nm })) => (Some(torque_nm), None),
+            (_, _) => (Some(zero), None),
         };
-        samples.push(Sample {
+        samples.push(JointsSample {
             tick: n,
             t_s: x.stamp_s,
-            theta_rad: x.position_rad,
+            position_rad: x.position_rad,
             velocity_rad_s: x.velocity_rad_s,
             torque_nm: torque,
             impulse_nm: impulse,
             motor_velocity_rad_s: motor,
         });
-        let (th, om) = (x.position_rad, x.velocity_rad_s);
-        let (th1, om1) = match motor {
-            Some(v) => (th + h * v, v),
-            None => {
-                let u = torque.unwrap_or(0.0) + impulse;
-                (
-                    disc.a[(0, 0)] * th + disc.a[(0, 1)] * om + disc.b[0] * u,
-                    disc.a[(1, 0)] * th + disc.a[(1, 1)] * om + disc.b[1] * u,
-                )
+        match motor {
+            Some(v) => {
+                for j in 0..nj {
+                    x.position_rad[j] += h * v[j];
+                }
+                x.velocity_rad_s = v;
             }
-        };
-        x.position_rad = th1;
-        x.velocity_rad_s = om1;
+            None => {
+                let mut u = torque.unwrap_or(zero);
+                for j in 0..nj {
+                    u[j] += impulse[j];
+                }
+                let xi = |j: usize| {
+                    if j < nj {
+                        x.position_rad[j]
+                    } else {
+                        x.velocity_rad_s[j - nj]
+                    }
+                };
+                // Summed in state then input order, so one joint is exactly
+                // `a₁₁θ + a₁₂θ̇ + b₁u`.
+                for (i, out) in next.iter_mut().enumerate().take(2 * nj) {
+                    let mut acc = disc.a[(i, 0)] * xi(0);
+                    for j in 1..2 * nj {
+                        acc += disc.a[(i, j)] * xi(j);
+                    }
+                    for j in 0..nj {
+                        acc += disc.b[(i, j)] * u[j];
+                    }
+                    *out = acc;
+                }
+                for j in 0..nj {
+                    x.position_rad[j] = next[j];
+                    x.velocity_rad_s[j] = next[nj + j];
+                }
+            }
+        }
     }
     law.deactivate();
 
-    Ok(Prediction {
-        scenario: p.plant.name(),
+    Ok(JointsPrediction {
+        plant: p.plant.name.clone(),
+        joints: nj,
         law: spec.law,
-        plant: p.plant,
         period_s: h,
+        design_model: disc.design_model,
+        design_substeps: disc.substeps,
         delay_ticks: d,
         impulse_nm: spec.impulse_nm,
         theta0_rad: spec.theta0_rad,
-        a_c: [
-            [cont.a[(0, 0)], cont.a[(0, 1)]],
-            [cont.a[(1, 0)], cont.a[(1, 1)]],
-        ],
-        b_c: [cont.b[0], cont.b[1]],
-        a_d: [
-            [disc.a[(0, 0)], disc.a[(0, 1)]],
-            [disc.a[(1, 0)], disc.a[(1, 1)]],
-        ],
-        b_d: [disc.b[0], disc.b[1]],
-        k,
+        a_c: rows(&cont.a),
+        b_c: rows(&cont.b),
+        a_d: rows(&disc.a),
+        b_d: rows(&disc.b),
+        k: k.as_ref().map(rows),
         s_per_s,
         stable: spectral_radius < 1.0,
         poles,
@@ -324,200 +522,4 @@ pub fn predict(spec: &PredictionSpec) -> Result<Prediction, ControlError> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::law::PAPER_K;
-
-    fn gains(plant: Plant, delay: usize) -> Prediction {
-        predict(&PredictionSpec {
-            law: Law::Gains,
-            params: LawParams {
-                plant,
-                k: PAPER_K,
-                ..Default::default()
-            },
-            impulse_nm: 0.1,
-            seconds: 3.0,
-            delay_ticks: delay,
-            theta0_rad: 0.0,
-        })
-        .unwrap()
-    }
-
-    #[test]
-    fn paper_gain_stable_without_delay_unstable_with_one_tick() {
-        let p0 = gains(Plant::ankle_physical(), 0);
-        assert!(
-            (p0.spectral_radius - 0.585_739_93).abs() < 1e-7,
-            "{}",
-            p0.spectral_radius
-        );
-        assert!(p0.stable);
-        assert_eq!(p0.poles.len(), 2);
-        let p1 = gains(Plant::ankle_physical(), 1);
-        assert!(
-            (p1.spectral_radius - 1.104_491_07).abs() < 1e-7,
-            "{}",
-            p1.spectral_radius
-        );
-        assert!(!p1.stable);
-        assert_eq!(p1.poles.len(), 3);
-        // The rounded figures the README quotes.
-        assert!((p0.spectral_radius - 0.586).abs() < 5e-4);
-        assert!((p1.spectral_radius - 1.10).abs() < 5e-3);
-        // Normalised ankle.
-        let n0 = gains(Plant::ankle_normalised(), 0);
-        let n1 = gains(Plant::ankle_normalised(), 1);
-        assert!((n0.spectral_radius - 0.586_776_43).abs() < 1e-7);
-        assert!((n1.spectral_radius - 1.108_067_34).abs() < 1e-7);
-        // The response decays without delay and grows with it.
-        let tail = |p: &Prediction| {
-            p.samples[80..]
-                .iter()
-                .map(|s| s.theta_rad.abs())
-                .fold(0.0, f64::max)
-        };
-        let peak = |p: &Prediction| {
-            p.samples
-                .iter()
-                .map(|s| s.theta_rad.abs())
-                .fold(0.0, f64::max)
-        };
-        assert!(tail(&p0) < 1e-12 * peak(&p0).max(1e-300) + 1e-15);
-        assert!(tail(&p1) > 100.0 * p1.samples[1].theta_rad.abs());
-    }
-
-    #[test]
-    fn impulse_tick_matches_state_space_by_hand() {
-        let pr = predict(&PredictionSpec {
-            law: Law::OpenLoop,
-            params: LawParams::default(),
-            impulse_nm: 1.0,
-            seconds: 1.0,
-            ..Default::default()
-        })
-        .unwrap();
-        assert_eq!(pr.samples.len(), 31);
-        assert_eq!(pr.samples[0].theta_rad, 0.0);
-        assert_eq!(pr.samples[0].impulse_nm, 1.0);
-        assert_eq!(pr.samples[1].impulse_nm, 0.0);
-        assert!((pr.samples[1].theta_rad - pr.b_d[0]).abs() < 1e-18);
-        assert!((pr.samples[1].velocity_rad_s - pr.b_d[1]).abs() < 1e-18);
-        // x[2] = A_d x[1]
-        let a = pr.a_d;
-        let s1 = pr.samples[1];
-        let th2 = a[0][0] * s1.theta_rad + a[0][1] * s1.velocity_rad_s;
-        assert!((pr.samples[2].theta_rad - th2).abs() < 1e-18);
-        assert!(!pr.stable);
-        assert!((pr.samples[30].t_s - 1.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn lqr_prediction_matches_closed_loop_matrix() {
-        let params = LawParams {
-            plant: Plant::ankle_normalised(),
-            ..Default::default()
-        };
-        let pr = predict(&PredictionSpec {
-            law: Law::Lqr,
-            params,
-            impulse_nm: 0.1,
-            seconds: 2.0,
-            ..Default::default()
-        })
-        .unwrap();
-        let k = pr.k.unwrap();
-        assert!((k[0] - 2.36336).abs() < 5e-6);
-        for z in &pr.poles {
-            assert!((z.abs - 0.964_040_04).abs() < 1e-8);
-        }
-        for w in pr.samples.windows(2) {
-            let (s, t) = (w[0], w[1]);
-            let u = -(k[0] * s.theta_rad + k[1] * s.velocity_rad_s);
-            assert!((s.torque_nm.unwrap() - u).abs() < 1e-15);
-            let want = pr.a_d[0][0] * s.theta_rad
-                + pr.a_d[0][1] * s.velocity_rad_s
-                + pr.b_d[0] * (u + s.impulse_nm);
-            assert!((t.theta_rad - want).abs() < 1e-15);
-        }
-    }
-
-    #[test]
-    fn delayed_prediction_uses_old_state_and_zero_first_command() {
-        let pr = gains(Plant::ankle_physical(), 1);
-        assert_eq!(pr.samples[0].torque_nm, Some(0.0));
-        let s1 = pr.samples[1];
-        let s2 = pr.samples[2];
-        let u2 = -(320.0 * s1.theta_rad + 25.0 * s1.velocity_rad_s);
-        assert!((s2.torque_nm.unwrap() - u2).abs() < 1e-12);
-    }
-
-    #[test]
-    fn servo_prediction_and_pole() {
-        let h = 1.0 / 30.0;
-        for (s, stable) in [(10.0, true), (59.0, true), (61.0, false)] {
-            let pr = predict(&PredictionSpec {
-                law: Law::Servo,
-                params: LawParams {
-                    s_per_s: s,
-                    allow_unstable: true,
-                    ..Default::default()
-                },
-                theta0_rad: 0.1,
-                impulse_nm: 0.0,
-                seconds: 2.0,
-                ..Default::default()
-            })
-            .unwrap();
-            assert_eq!(pr.stable, stable, "s = {s}");
-            assert!((pr.poles[0].re - (1.0 - s * h)).abs() < 1e-12);
-            let s2 = pr.samples[2].theta_rad;
-            assert!((s2 - 0.1 * (1.0 - s * h).powi(2)).abs() < 1e-12);
-            assert_eq!(pr.samples[0].torque_nm, None);
-        }
-    }
-
-    #[test]
-    fn torque_limit_is_honoured_in_prediction() {
-        let pr = predict(&PredictionSpec {
-            law: Law::Gains,
-            params: LawParams {
-                torque_limit_nm: Some(0.5),
-                ..Default::default()
-            },
-            theta0_rad: 0.05,
-            impulse_nm: 0.0,
-            ..Default::default()
-        })
-        .unwrap();
-        assert!(pr.samples.iter().all(|s| s.torque_nm.unwrap().abs() <= 0.5));
-        assert_eq!(pr.samples[0].torque_nm, Some(-0.5));
-    }
-
-    #[test]
-    fn bad_spec_is_rejected() {
-        for spec in [
-            PredictionSpec {
-                impulse_nm: f64::NAN,
-                ..Default::default()
-            },
-            PredictionSpec {
-                seconds: -1.0,
-                ..Default::default()
-            },
-            PredictionSpec {
-                delay_ticks: 1000,
-                ..Default::default()
-            },
-            PredictionSpec {
-                seconds: 1e12,
-                ..Default::default()
-            },
-        ] {
-            assert!(matches!(
-                predict(&spec),
-                Err(ControlError::InvalidParameter { .. })
-            ));
-        }
-    }
-}
+mod tests;

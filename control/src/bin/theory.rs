@@ -2,9 +2,16 @@
 //! impulse response of a scenario under a law (table, CSV or JSON), plus two small JSON
 //! interfaces (`theory dlqr`, `theory zoh`) used by the python-control reference test.
 //!
-//! Conventions are those of the `control` crate: `x = [θ, θ̇]` (rad, rad/s), torque `u` in N·m,
-//! `u = −K·x`. Numbers are printed with 10 significant digits (table, CSV) or as shortest
-//! round-trip decimals (JSON). Bad input prints one line on stderr and exits with code 2.
+//! Conventions are those of the `control` crate: `x = [θ, θ̇]` (rad, rad/s) for one joint,
+//! `x = [q₁…q_N, q̇₁…q̇_N]` for N, torque `u` in N·m, `u = −K·x`. Numbers are printed with 10
+//! significant digits (table, CSV) or as shortest round-trip decimals (JSON). Bad input prints
+//! one line on stderr and exits with code 2.
+//!
+//! Every plant goes through [`run_plant`] with its linear model ([`Mechanical`]): the one-joint
+//! scenarios print the one-joint layout (`theta_rad`, `K: [k1, k2]`, JSON of
+//! [`control::theory::Prediction`]), an N-joint plant (`--mechanical`) per-joint columns
+//! (`theta_rad_1`, …), matrices as lists of rows and JSON of
+//! [`control::theory::JointsPrediction`].
 #![forbid(unsafe_code)]
 
 use std::io::{Read, Write};
@@ -14,16 +21,20 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use control::law::{Law, LawParams};
+use control::joints::Joints;
+use control::law::{JointsParams, Law};
 use control::lqr::dlqr;
-use control::model::{zoh, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2};
-use control::theory::{predict, Pole, Prediction, PredictionSpec};
+use control::mechanical::Mechanical;
+use control::model::{
+    zoh, DesignModel, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2,
+};
+use control::theory::{predict_joints, JointsPrediction, JointsPredictionSpec, Pole, Prediction};
 
 #[derive(Parser, Debug)]
 #[command(
     name = "theory",
     version,
-    about = "Discrete theory for the ankle / falling-body scenarios: A_d, B_d, K, poles and the predicted impulse response",
+    about = "Discrete theory for the ankle / falling-body scenarios or an N-joint plant: A_d, B_d, K, poles and the predicted impulse response",
     args_conflicts_with_subcommands = true
 )]
 struct Cli {
@@ -60,33 +71,50 @@ struct PredictArgs {
     /// Plant: the ankle (inverted pendulum) or the falling body (double integrator).
     #[arg(long, value_enum, default_value = "ankle")]
     scenario: ScenarioKind,
+    /// An N-joint plant instead of --scenario: JSON {"name": "..", "mass": [[..]],
+    /// "gravity_stiffness": [[..]], "damping": [[..]] | null} (M q̈ = G q − D q̇ + τ, N×N each).
+    #[arg(long, conflicts_with = "scenario")]
+    mechanical: Option<String>,
     /// Control law: lqr | gains | servo | open_loop.
     #[arg(long, default_value = "lqr")]
     law: Law,
-    /// LQR Q: "q11,q22" (diagonal) or "q11,q12,q21,q22" (row-major). Default 1,0 (CᵀC).
+    /// The map lqr designs on and the prediction uses: zoh, or ode (--design-substeps steps of
+    /// semi-implicit Euler per period, as the simulator integrates).
+    #[arg(long, value_enum, default_value = "zoh")]
+    design_model: DesignModel,
+    /// Semi-implicit Euler steps per period for --design-model ode (the sim's substeps).
+    #[arg(long, default_value_t = 1)]
+    design_substeps: u32,
+    /// LQR Q (2N×2N): 2N numbers (diagonal) or 4N² (row-major). One joint: "q11,q22" or
+    /// "q11,q12,q21,q22"; default diag(1, 0) (CᵀC), for N joints diag(1…1, 0…0).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q: Option<Vec<f64>>,
-    /// LQR R (> 0).
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    r: f64,
-    /// Fixed gain K for --law gains: "k1,k2" (u = −k1·θ − k2·θ̇).
+    /// LQR R (N×N, > 0): N numbers (diagonal) or N² (row-major). Default 1 (identity).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    r: Option<Vec<f64>>,
+    /// Fixed gain K for --law gains, N×2N row-major: "k1,k2" for one joint (u = −k1·θ − k2·θ̇).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     k: Option<Vec<f64>>,
-    /// Servo gain s (1/s): v = s·(target − θ); needs 0 < s·h < 2.
-    #[arg(long, allow_hyphen_values = true)]
-    s: Option<f64>,
-    /// Servo motor max torque (N·m).
-    #[arg(long, allow_hyphen_values = true)]
-    servo_max_torque_nm: Option<f64>,
+    /// Servo gain s (1/s) per joint (one value: every joint): v = s·(target − θ); needs 0 < s·h < 2.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    s: Option<Vec<f64>>,
+    /// Servo motor max torque (N·m) per joint (one value: every joint).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    servo_max_torque_nm: Option<Vec<f64>>,
     /// Accept a servo gain outside 0 < s·h < 2.
     #[arg(long)]
     allow_unstable: bool,
-    /// Target angle (rad).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    target_rad: f64,
-    /// Symmetric torque limit (N·m) for the torque laws.
-    #[arg(long, allow_hyphen_values = true)]
-    torque_limit_nm: Option<f64>,
+    /// Target angle (rad) per joint (one value: every joint).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0",
+        allow_hyphen_values = true
+    )]
+    target_rad: Vec<f64>,
+    /// Symmetric torque limit (N·m) per joint (one value: every joint) for the torque laws.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    torque_limit_nm: Option<Vec<f64>>,
     /// Ankle mass (kg).
     #[arg(long, allow_hyphen_values = true)]
     mass_kg: Option<f64>,
@@ -105,12 +133,23 @@ struct PredictArgs {
     /// Control period h (s).
     #[arg(long, default_value_t = DEFAULT_PERIOD_S, allow_hyphen_values = true)]
     period_s: f64,
-    /// Impulse torque (N·m) applied during tick 0 on top of the law.
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    impulse: f64,
-    /// Initial angle (rad).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    theta0: f64,
+    /// Impulse torque (N·m) per joint applied during tick 0 on top of the law (one value: every
+    /// joint, which for a chain with relative angles is a torque on the last link).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1",
+        allow_hyphen_values = true
+    )]
+    impulse: Vec<f64>,
+    /// Initial angle (rad) per joint (one value: every joint).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0",
+        allow_hyphen_values = true
+    )]
+    theta0: Vec<f64>,
     /// Duration (s).
     #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
     seconds: f64,
@@ -268,16 +307,9 @@ fn run_zoh(text: &str) -> Result<String, String> {
     Ok(out.to_string() + "\n")
 }
 
-fn build_spec(a: &PredictArgs) -> Result<PredictionSpec, String> {
-    let mut params = LawParams {
-        period_s: a.period_s,
-        r: a.r,
-        target_rad: a.target_rad,
-        torque_limit_nm: a.torque_limit_nm,
-        allow_unstable: a.allow_unstable,
-        ..LawParams::default()
-    };
-    params.plant = match a.scenario {
+/// The one-joint plant of the scenario flags.
+fn scenario_plant(a: &PredictArgs) -> Result<Plant, String> {
+    let plant = match a.scenario {
         ScenarioKind::Ankle => {
             if a.b.is_some() {
                 return Err("--b applies to --scenario falling_body only".into());
@@ -311,47 +343,170 @@ fn build_spec(a: &PredictArgs) -> Result<PredictionSpec, String> {
             }
         }
     };
+    plant.validate().map_err(|e| e.to_string())?;
+    Ok(plant)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MechanicalIn {
+    #[serde(default)]
+    name: Option<String>,
+    mass: MatIn,
+    gravity_stiffness: MatIn,
+    #[serde(default)]
+    damping: Option<MatIn>,
+}
+
+/// The N-joint plant of `--mechanical`.
+fn mechanical_plant(text: &str) -> Result<Mechanical, String> {
+    let inp: MechanicalIn =
+        serde_json::from_str(text).map_err(|e| format!("--mechanical JSON: {e}"))?;
+    let m = to_matrix(&inp.mass, "mass")?;
+    let g = to_matrix(&inp.gravity_stiffness, "gravity_stiffness")?;
+    let d = inp
+        .damping
+        .as_ref()
+        .map(|d| to_matrix(d, "damping"))
+        .transpose()?;
+    let name = inp.name.unwrap_or_else(|| "mechanical".into());
+    Mechanical::from_mass(name, &m, &g, d.as_ref()).map_err(|e| e.to_string())
+}
+
+/// `v` as one value per joint: one number for every joint, or `n` of them.
+fn per_joint(flag: &str, v: &[f64], n: usize) -> Result<Joints, String> {
+    match v {
+        [x] => Joints::filled(n, *x).map_err(|e| e.to_string()),
+        _ if v.len() == n => Joints::new(v).map_err(|e| e.to_string()),
+        _ => Err(format!(
+            "--{flag} takes 1 or {n} numbers (one per joint), got {}",
+            v.len()
+        )),
+    }
+}
+
+/// A square `n×n` matrix from `n` numbers (diagonal) or `n²` (row-major).
+fn square(flag: &str, v: &[f64], n: usize) -> Result<DMatrix<f64>, String> {
+    if v.len() == n {
+        Ok(DMatrix::from_diagonal(
+            &nalgebra::DVector::from_column_slice(v),
+        ))
+    } else if v.len() == n * n {
+        Ok(DMatrix::from_row_slice(n, n, v))
+    } else {
+        Err(format!(
+            "--{flag} takes {n} (diagonal) or {} (row-major) numbers, got {}",
+            n * n,
+            v.len()
+        ))
+    }
+}
+
+/// The law parameters of the flags for a plant whose defaults are `base` (N joints).
+fn law_params(a: &PredictArgs, mut p: JointsParams) -> Result<JointsParams, String> {
+    let n = p.joints();
+    p.period_s = a.period_s;
+    p.design_model = a.design_model;
+    p.design_substeps = a.design_substeps;
+    p.allow_unstable = a.allow_unstable;
+    p.target_rad = per_joint("target-rad", &a.target_rad, n)?;
+    if let Some(l) = &a.torque_limit_nm {
+        p.torque_limit_nm = Some(per_joint("torque-limit-nm", l, n)?);
+    }
     if let Some(q) = &a.q {
-        params.q = match q.as_slice() {
-            [d1, d2] => [[*d1, 0.0], [0.0, *d2]],
-            [a11, a12, a21, a22] => [[*a11, *a12], [*a21, *a22]],
-            _ => {
-                return Err(format!(
-                    "--q takes 2 (diagonal) or 4 (row-major) numbers, got {}",
-                    q.len()
-                ))
-            }
-        };
+        p.q = square("q", q, 2 * n)?;
+    }
+    if let Some(r) = &a.r {
+        p.r = square("r", r, n)?;
     }
     if let Some(k) = &a.k {
-        params.k = match k.as_slice() {
-            [k1, k2] => [*k1, *k2],
-            _ => return Err(format!("--k takes 2 numbers, got {}", k.len())),
-        };
+        if k.len() != 2 * n * n {
+            let shape = if n == 1 {
+                String::new()
+            } else {
+                format!(" ({n}x{} row-major)", 2 * n)
+            };
+            return Err(format!(
+                "--k takes {} numbers{shape}, got {}",
+                2 * n * n,
+                k.len()
+            ));
+        }
+        p.k = DMatrix::from_row_slice(n, 2 * n, k);
     }
-    if let Some(s) = a.s {
-        params.s_per_s = s;
+    if let Some(s) = &a.s {
+        p.s_per_s = per_joint("s", s, n)?;
     }
-    if let Some(t) = a.servo_max_torque_nm {
-        params.servo_max_torque_nm = t;
+    if let Some(t) = &a.servo_max_torque_nm {
+        p.servo_max_torque_nm = per_joint("servo-max-torque-nm", t, n)?;
     }
-    Ok(PredictionSpec {
-        law: a.law,
-        params,
-        impulse_nm: a.impulse,
-        seconds: a.seconds,
-        delay_ticks: a.delay_ticks,
-        theta0_rad: a.theta0,
-    })
+    Ok(p)
 }
 
 fn run_predict(a: &PredictArgs) -> Result<String, String> {
-    let spec = build_spec(a)?;
-    let pred = predict(&spec).map_err(|e| e.to_string())?;
-    Ok(match a.format {
-        Format::Json => serde_json::to_string(&pred).map_err(|e| e.to_string())? + "\n",
-        Format::Csv => csv(&pred),
-        Format::Table => table(&pred),
+    match &a.mechanical {
+        Some(json) => {
+            for (set, flag) in [
+                (a.mass_kg.is_some(), "--mass-kg"),
+                (a.length_m.is_some(), "--length-m"),
+                (a.gravity.is_some(), "--gravity"),
+                (a.b.is_some(), "--b"),
+                (a.normalised, "--normalised"),
+            ] {
+                if set {
+                    return Err(format!(
+                        "{flag} applies to --scenario only, not --mechanical"
+                    ));
+                }
+            }
+            let plant = mechanical_plant(json)?;
+            let text = format!("{} ({} joints)", plant.name, plant.joints());
+            run_plant(a, JointsParams::defaults_for(plant), &text, None)
+        }
+        None => {
+            let plant = scenario_plant(a)?;
+            run_plant(
+                a,
+                control::law::LawParams {
+                    plant,
+                    ..Default::default()
+                }
+                .to_joints(),
+                &plant_text(&plant),
+                Some(plant),
+            )
+        }
+    }
+}
+
+/// Predict and print for any plant: `base` carries the plant's linear model and its default law
+/// parameters, `plant_text` names it in the header; `one_joint` selects the one-joint JSON layout.
+fn run_plant(
+    a: &PredictArgs,
+    base: JointsParams,
+    plant_text: &str,
+    one_joint: Option<Plant>,
+) -> Result<String, String> {
+    let params = law_params(a, base)?;
+    let n = params.joints();
+    let spec = JointsPredictionSpec {
+        law: a.law,
+        impulse_nm: per_joint("impulse", &a.impulse, n)?,
+        theta0_rad: per_joint("theta0", &a.theta0, n)?,
+        params,
+        seconds: a.seconds,
+        delay_ticks: a.delay_ticks,
+    };
+    let pred = predict_joints(&spec).map_err(|e| e.to_string())?;
+    Ok(match (a.format, one_joint) {
+        (Format::Json, Some(plant)) => {
+            serde_json::to_string(&Prediction::from_joints(plant, &pred))
+                .map_err(|e| e.to_string())?
+                + "\n"
+        }
+        (Format::Json, None) => serde_json::to_string(&pred).map_err(|e| e.to_string())? + "\n",
+        (Format::Csv, _) => csv(&pred, plant_text),
+        (Format::Table, _) => table(&pred, plant_text),
     })
 }
 
@@ -396,30 +551,66 @@ fn plant_text(p: &Plant) -> String {
     }
 }
 
-fn header_lines(p: &Prediction) -> Vec<String> {
+/// `[a, b, …]` with [`g`].
+fn list(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|&x| g(x)).collect();
+    format!("[{}]", items.join(", "))
+}
+
+/// A matrix as a list of rows; a single column (`B_d` of one joint) or a single row (`K` of one
+/// joint) flat.
+fn matrix(m: &[Vec<f64>], flat: bool) -> String {
+    if flat && m.iter().all(|r| r.len() == 1) {
+        let col: Vec<f64> = m.iter().map(|r| r[0]).collect();
+        return list(&col);
+    }
+    if flat && m.len() == 1 {
+        return list(&m[0]);
+    }
+    let rows: Vec<String> = m.iter().map(|r| list(r)).collect();
+    format!("[{}]", rows.join(", "))
+}
+
+/// One value per joint: bare for one joint, a list for several.
+fn per(j: &Joints) -> String {
+    match j.as_slice() {
+        [x] => g(*x),
+        xs => list(xs),
+    }
+}
+
+fn header_lines(p: &JointsPrediction, plant_text: &str) -> Vec<String> {
     let mut v = vec![
-        format!("scenario: {}", plant_text(&p.plant)),
+        format!("scenario: {plant_text}"),
         format!("law: {}", p.law),
         format!("period_s: {}", g(p.period_s)),
-        format!("delay_ticks: {}", p.delay_ticks),
-        format!("impulse_nm: {} (tick 0)", g(p.impulse_nm)),
-        format!("theta0_rad: {}", g(p.theta0_rad)),
-        format!(
-            "A_d: [[{}, {}], [{}, {}]]",
-            g(p.a_d[0][0]),
-            g(p.a_d[0][1]),
-            g(p.a_d[1][0]),
-            g(p.a_d[1][1])
-        ),
-        format!("B_d: [{}, {}]", g(p.b_d[0]), g(p.b_d[1])),
     ];
-    match (p.k, p.s_per_s) {
-        (Some(k), _) => v.push(format!("K: [{}, {}]  (u = -K x)", g(k[0]), g(k[1]))),
-        (None, Some(s)) => v.push(format!(
-            "servo s_per_s: {}  (s*h = {}, pole 1 - s*h)",
-            g(s),
-            g(s * p.period_s)
-        )),
+    if p.design_model == DesignModel::Ode {
+        v.push(format!(
+            "design_model: ode ({} semi-implicit Euler steps per period)",
+            p.design_substeps
+        ));
+    }
+    v.extend([
+        format!("delay_ticks: {}", p.delay_ticks),
+        format!("impulse_nm: {} (tick 0)", per(&p.impulse_nm)),
+        format!("theta0_rad: {}", per(&p.theta0_rad)),
+        format!("A_d: {}", matrix(&p.a_d, false)),
+        format!("B_d: {}", matrix(&p.b_d, true)),
+    ]);
+    match (&p.k, &p.s_per_s) {
+        (Some(k), _) => v.push(format!("K: {}  (u = -K x)", matrix(k, true))),
+        (None, Some(s)) => {
+            let mut sh = *s;
+            for i in 0..sh.len() {
+                sh[i] = s[i] * p.period_s;
+            }
+            v.push(format!(
+                "servo s_per_s: {}  (s*h = {}, pole 1 - s*h)",
+                per(s),
+                per(&sh)
+            ))
+        }
         _ => {}
     }
     v.push("closed-loop poles (re, im, |lambda|):".into());
@@ -434,54 +625,84 @@ fn header_lines(p: &Prediction) -> Vec<String> {
     v
 }
 
-const COLUMNS: &str = "tick,t_s,theta_rad,velocity_rad_s,torque_nm,impulse_nm,motor_velocity_rad_s";
+const QUANTITIES: [&str; 5] = [
+    "theta_rad",
+    "velocity_rad_s",
+    "torque_nm",
+    "impulse_nm",
+    "motor_velocity_rad_s",
+];
 
-fn csv(p: &Prediction) -> String {
-    let mut out = String::new();
-    for l in header_lines(p) {
-        out.push_str("# ");
-        out.push_str(&l);
-        out.push('\n');
-    }
-    out.push_str(COLUMNS);
-    out.push('\n');
-    for s in &p.samples {
-        out.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
-            s.tick,
-            g(s.t_s),
-            g(s.theta_rad),
-            g(s.velocity_rad_s),
-            opt(s.torque_nm),
-            g(s.impulse_nm),
-            opt(s.motor_velocity_rad_s)
-        ));
+/// Column names after `tick, t_s`: the quantity for one joint, `quantity_j` (j = 1…N) for N.
+fn columns(joints: usize, table: bool) -> Vec<String> {
+    let mut out = Vec::new();
+    for q in QUANTITIES {
+        // The table's header is narrower: the one-joint table has always said motor_vel_rad_s.
+        let q = if table && q == "motor_velocity_rad_s" {
+            "motor_vel_rad_s"
+        } else {
+            q
+        };
+        if joints == 1 {
+            out.push(q.to_string());
+        } else {
+            out.extend((1..=joints).map(|j| format!("{q}_{j}")));
+        }
     }
     out
 }
 
-fn table(p: &Prediction) -> String {
+/// The cells after `tick, t_s` of a sample, in [`columns`] order; `none` fills a missing value.
+fn cells(
+    s: &control::theory::JointsSample,
+    joints: usize,
+    none: fn(Option<f64>) -> String,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    out.extend(s.position_rad.as_slice().iter().map(|&x| g(x)));
+    out.extend(s.velocity_rad_s.as_slice().iter().map(|&x| g(x)));
+    out.extend((0..joints).map(|j| none(s.torque_nm.map(|t| t[j]))));
+    out.extend(s.impulse_nm.as_slice().iter().map(|&x| g(x)));
+    out.extend((0..joints).map(|j| none(s.motor_velocity_rad_s.map(|v| v[j]))));
+    out
+}
+
+fn csv(p: &JointsPrediction, plant_text: &str) -> String {
     let mut out = String::new();
-    for l in header_lines(p) {
+    for l in header_lines(p, plant_text) {
+        out.push_str("# ");
+        out.push_str(&l);
+        out.push('\n');
+    }
+    out.push_str("tick,t_s,");
+    out.push_str(&columns(p.joints, false).join(","));
+    out.push('\n');
+    for s in &p.samples {
+        out.push_str(&format!("{},{},", s.tick, g(s.t_s)));
+        out.push_str(&cells(s, p.joints, opt).join(","));
+        out.push('\n');
+    }
+    out
+}
+
+fn table(p: &JointsPrediction, plant_text: &str) -> String {
+    let mut out = String::new();
+    for l in header_lines(p, plant_text) {
         out.push_str(&l);
         out.push('\n');
     }
     out.push('\n');
-    out.push_str(&format!(
-        "{:>6} {:>17} {:>17} {:>17} {:>17} {:>17} {:>17}\n",
-        "tick", "t_s", "theta_rad", "velocity_rad_s", "torque_nm", "impulse_nm", "motor_vel_rad_s"
-    ));
+    out.push_str(&format!("{:>6} {:>17}", "tick", "t_s"));
+    for c in columns(p.joints, true) {
+        out.push_str(&format!(" {c:>17}"));
+    }
+    out.push('\n');
     for s in &p.samples {
-        out.push_str(&format!(
-            "{:>6} {:>17} {:>17} {:>17} {:>17} {:>17} {:>17}\n",
-            s.tick,
-            g(s.t_s),
-            g(s.theta_rad),
-            g(s.velocity_rad_s),
-            dash(s.torque_nm),
-            g(s.impulse_nm),
-            dash(s.motor_velocity_rad_s)
-        ));
+        out.push_str(&format!("{:>6} {:>17}", s.tick, g(s.t_s)));
+        for c in cells(s, p.joints, dash) {
+            out.push_str(&format!(" {c:>17}"));
+        }
+        out.push('\n');
     }
     out
 }
