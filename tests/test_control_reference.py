@@ -197,6 +197,40 @@ def test_known_zoh_values_and_paper_typo(theory):
     assert np.allclose(bd.ravel(), [0.000556, 0.03339], atol=5e-6)
 
 
+# ---------------------------------------------------------------- N-joint plants
+
+# A two-link leg-like plant: M q̈ = G q + τ (M SPD, gravity stiffness coupling both joints).
+TWO_LINK_M = np.array([[3.2, 1.1], [1.1, 0.6]])
+TWO_LINK_G = np.array([[25.0, 6.0], [6.0, 6.0]])
+
+
+def mechanical_ab(m, g):
+    n = m.shape[0]
+    minv = np.linalg.inv(m)
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [minv @ g, np.zeros((n, n))]])
+    b = np.vstack([np.zeros((n, n)), minv])
+    return a, b
+
+
+def semi_implicit_euler(a, b, period, substeps):
+    """ODE's integrator as a per-period map: v += h (A_q q + A_v v + B_v u); q += h v."""
+    n = a.shape[0] // 2
+    h = period / substeps
+    aq, av, bv = a[n:, :n], a[n:, n:], b[n:, :]
+    eye = np.eye(n)
+    phi = np.block([[eye + h * h * aq, h * eye + h * h * av], [h * aq, eye + h * av]])
+    gamma = np.vstack([h * h * bv, h * bv])
+    ad, bd = np.eye(2 * n), np.zeros_like(gamma)
+    for _ in range(substeps):
+        bd = phi @ bd + gamma
+        ad = phi @ ad
+    return ad, bd
+
+
+def mechanical_json(m, g):
+    return json.dumps({"name": "two_link", "mass": m.tolist(), "gravity_stiffness": g.tolist()})
+
+
 # ---------------------------------------------------------------- theory command
 
 def prediction(theory, *args):
@@ -259,6 +293,13 @@ def test_formats_have_enough_digits(theory):
         ["dlqr", "--json", '{"a":[[1,0],[0,2]],"b":[[1],[0]],"q":[[1,0],[0,1]],"r":1}'],
         ["dlqr", "--json", '{"a":[[1]],"b":[[1]],"q":[[1]],"r":-1}'],
         ["dlqr", "--json", "not json"],
+        ["--design-model", "rk4"],
+        ["--design-model", "ode", "--design-substeps", "0"],
+        ["--mechanical", '{"mass": [[1, 2], [2, 1]], "gravity_stiffness": [[0, 0], [0, 0]]}'],
+        ["--mechanical", '{"mass": [[1]], "gravity_stiffness": [[1]]}', "--mass-kg", "2"],
+        ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--q", "1,2,3"],
+        ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--impulse", "1,2,3"],
+        ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--scenario", "ankle"],
     ],
 )
 def test_bad_input_is_one_line_exit_2(theory, args):
@@ -267,3 +308,52 @@ def test_bad_input_is_one_line_exit_2(theory, args):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "error" in lines[0], p.stderr
     assert "panicked" not in p.stderr
+
+
+@pytest.mark.parametrize(
+    "design,substeps,q,r",
+    [
+        ("zoh", 1, [1, 1, 0, 0], [1, 1]),
+        ("zoh", 1, [10, 5, 1, 0.5], [0.1, 0.3]),
+        ("ode", 1, [1, 1, 0, 0], [1, 1]),
+        ("ode", 33, [10, 5, 1, 0.5], [0.1, 0.3]),
+    ],
+)
+def test_two_joint_lqr_matches_python_control(theory, design, substeps, q, r):
+    p = prediction(theory, "--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--law", "lqr",
+                   "--q", ",".join(map(str, q)), "--r", ",".join(map(str, r)),
+                   "--design-model", design, "--design-substeps", str(substeps),
+                   "--impulse", "0,0.1", "--seconds", "2")
+    a, b = mechanical_ab(TWO_LINK_M, TWO_LINK_G)
+    np.testing.assert_allclose(p["a_c"], a, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p["b_c"], b, rtol=1e-14, atol=1e-14)
+    if design == "zoh":
+        ad, bd = scipy_zoh(a, b, H30)
+    else:
+        ad, bd = semi_implicit_euler(a, b, H30, substeps)
+    assert_rel(p["a_d"], ad, "A_d")
+    assert_rel(p["b_d"], bd, "B_d")
+    k_ref, _, e_ref = control.dlqr(ad, bd, np.diag(q), np.diag(r))
+    assert_rel(p["k"], k_ref, f"{design}/{substeps}: K")
+    e = np.array([complex(z["re"], z["im"]) for z in p["poles"]])
+    assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
+    # The impulse response is the state-space recursion of that model and gain.
+    k = np.asarray(p["k"])
+    x = np.zeros(4)
+    for n, s in enumerate(p["samples"]):
+        np.testing.assert_allclose(s["position_rad"] + s["velocity_rad_s"], x, rtol=1e-9, atol=1e-14)
+        u = -(k @ x)
+        np.testing.assert_allclose(s["torque_nm"], u, rtol=1e-9, atol=1e-12)
+        imp = np.array([0.0, 0.1]) if n == 0 else np.zeros(2)
+        x = ad @ x + bd @ (u + imp)
+
+
+def test_one_joint_ode_design_is_semi_implicit_euler(theory):
+    p = prediction(theory, "--law", "lqr", "--design-model", "ode")
+    a, b = np.array([[0.0, 1.0], [9.81, 0.0]]), np.array([[0.0], [1.0]])
+    ad, bd = semi_implicit_euler(a, b, H30, 1)
+    np.testing.assert_allclose(np.ravel(p["b_d"]), [H30 ** 2, H30], rtol=1e-15)
+    assert_rel(p["a_d"], ad, "A_d")
+    k_ref, _, _ = control.dlqr(ad, bd, np.diag([1.0, 0.0]), 1.0)
+    assert_rel(np.array([p["k"]]), k_ref, "ode K")
+    assert p["design_model"] == "ode" and p["design_substeps"] == 1

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::law::PAPER_K;
+use crate::model::DesignModel;
 
 fn gains(plant: Plant, delay: usize) -> Prediction {
     predict(&PredictionSpec {
@@ -194,4 +195,158 @@ fn bad_spec_is_rejected() {
             Err(ControlError::InvalidParameter { .. })
         ));
     }
+}
+
+fn two_link_params() -> JointsParams {
+    let m = DMatrix::from_row_slice(2, 2, &[3.2, 1.1, 1.1, 0.6]);
+    let g = DMatrix::from_row_slice(2, 2, &[25.0, 6.0, 6.0, 6.0]);
+    let plant = crate::mechanical::Mechanical::from_mass("two_link", &m, &g, None).unwrap();
+    JointsParams::defaults_for(plant)
+}
+
+#[test]
+fn two_joint_prediction_is_the_state_space_recursion() {
+    for (design, substeps) in [
+        (DesignModel::Zoh, 1),
+        (DesignModel::Ode, 1),
+        (DesignModel::Ode, 33),
+    ] {
+        let params = JointsParams {
+            design_model: design,
+            design_substeps: substeps,
+            ..two_link_params()
+        };
+        let pr = predict_joints(&JointsPredictionSpec {
+            law: Law::Lqr,
+            params: params.clone(),
+            impulse_nm: Joints::new(&[0.0, 0.2]).unwrap(),
+            seconds: 2.0,
+            delay_ticks: 0,
+            theta0_rad: Joints::new(&[0.01, 0.0]).unwrap(),
+        })
+        .unwrap();
+        assert_eq!(
+            (pr.joints, pr.design_model, pr.design_substeps),
+            (2, design, substeps)
+        );
+        let d = params
+            .plant
+            .discretise(params.period_s, design, substeps)
+            .unwrap();
+        let a = DMatrix::from_fn(4, 4, |i, j| pr.a_d[i][j]);
+        let b = DMatrix::from_fn(4, 2, |i, j| pr.b_d[i][j]);
+        assert_eq!((&a, &b), (&d.a, &d.b));
+        let k = DMatrix::from_fn(2, 4, |i, j| pr.k.as_ref().unwrap()[i][j]);
+        assert!(pr.stable && pr.poles.len() == 4);
+        let rho = crate::lqr::spectral_radius(&(&a - &b * &k));
+        assert!((pr.spectral_radius - rho).abs() < 1e-12);
+        let mut x = nalgebra::DVector::from_column_slice(&[0.01, 0.0, 0.0, 0.0]);
+        for s in &pr.samples {
+            let got = [
+                s.position_rad[0],
+                s.position_rad[1],
+                s.velocity_rad_s[0],
+                s.velocity_rad_s[1],
+            ];
+            for i in 0..4 {
+                assert!((got[i] - x[i]).abs() < 1e-13, "tick {} state {i}", s.tick);
+            }
+            let u = -(&k * &x);
+            let t = s.torque_nm.unwrap();
+            assert!((t[0] - u[0]).abs() < 1e-12 && (t[1] - u[1]).abs() < 1e-12);
+            let imp = nalgebra::DVector::from_column_slice(s.impulse_nm.as_slice());
+            x = &a * &x + &b * (u + imp);
+        }
+        // The impulse is recovered: both angles back near zero at the end.
+        let last = pr.samples.last().unwrap();
+        assert!(last.position_rad.as_slice().iter().all(|q| q.abs() < 0.01));
+    }
+}
+
+#[test]
+fn delay_poles_have_one_input_vector_per_tick() {
+    let params = JointsParams {
+        k: DMatrix::from_row_slice(2, 4, &[400.0, 100.0, 80.0, 20.0, 50.0, 120.0, 10.0, 25.0]),
+        ..two_link_params()
+    };
+    for d in [0, 1, 2] {
+        let pr = predict_joints(&JointsPredictionSpec {
+            law: Law::Gains,
+            params: params.clone(),
+            impulse_nm: Joints::new(&[0.0, 0.1]).unwrap(),
+            seconds: 0.5,
+            delay_ticks: d,
+            theta0_rad: Joints::filled(2, 0.0).unwrap(),
+        })
+        .unwrap();
+        assert_eq!(pr.poles.len(), 4 + 2 * d);
+        // No command before tick d.
+        for s in &pr.samples[..d] {
+            assert_eq!(s.torque_nm, Some(Joints::filled(2, 0.0).unwrap()));
+        }
+    }
+    // The servo's poles: 1 − sᵢh per joint.
+    let pr = predict_joints(&JointsPredictionSpec {
+        law: Law::Servo,
+        params: JointsParams {
+            s_per_s: Joints::new(&[10.0, 20.0]).unwrap(),
+            ..two_link_params()
+        },
+        impulse_nm: Joints::filled(2, 0.0).unwrap(),
+        seconds: 0.2,
+        delay_ticks: 0,
+        theta0_rad: Joints::new(&[0.1, -0.1]).unwrap(),
+    })
+    .unwrap();
+    let mut re: Vec<f64> = pr.poles.iter().map(|z| z.re).collect();
+    re.sort_by(f64::total_cmp);
+    let h = 1.0 / 30.0;
+    assert!((re[0] - (1.0 - 20.0 * h)).abs() < 1e-12 && (re[1] - (1.0 - 10.0 * h)).abs() < 1e-12);
+}
+
+#[test]
+fn joint_count_of_the_spec_is_checked() {
+    let spec = JointsPredictionSpec {
+        law: Law::OpenLoop,
+        params: two_link_params(),
+        impulse_nm: Joints::one(1.0),
+        seconds: 0.1,
+        delay_ticks: 0,
+        theta0_rad: Joints::filled(2, 0.0).unwrap(),
+    };
+    assert!(matches!(
+        predict_joints(&spec),
+        Err(ControlError::Joints(_))
+    ));
+}
+
+/// The one-joint prediction is the `N = 1` prediction, and an `ode` design changes both the gain
+/// and the model the prediction steps.
+#[test]
+fn ode_design_model_in_the_one_joint_prediction() {
+    let spec = |design_model| PredictionSpec {
+        law: Law::Lqr,
+        params: LawParams {
+            design_model,
+            ..Default::default()
+        },
+        impulse_nm: 0.1,
+        seconds: 1.0,
+        ..Default::default()
+    };
+    let z = predict(&spec(DesignModel::Zoh)).unwrap();
+    let o = predict(&spec(DesignModel::Ode)).unwrap();
+    let h = 1.0 / 30.0;
+    assert_eq!(o.b_d, [h * h, h]);
+    assert!((z.b_d[0] - h * h / 2.0).abs() < 1e-5);
+    assert_ne!(z.k, o.k);
+    assert_eq!(
+        o.samples[1].theta_rad,
+        o.b_d[0] * (o.samples[0].torque_nm.unwrap() + 0.1)
+    );
+    let json = serde_json::to_value(&o).unwrap();
+    assert_eq!(json["design_model"], "ode");
+    assert_eq!(json["design_substeps"], 1);
+    let json = serde_json::to_value(&z).unwrap();
+    assert!(json.get("design_model").is_none());
 }
