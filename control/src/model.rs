@@ -21,11 +21,26 @@
 //! physical (`m = l = 1`, `g = 9.81`) `A_d = [[1.00545, 0.03339], [0.32759, 1.00545]]`,
 //! `B_d = [0.000556, 0.03339]`. The paper prints `B_d = [0.005, 0.033]`: its first entry is wrong,
 //! ZOH gives ≈ `h²/2 = 0.000556`.
+//!
+//! # Design models
+//! A law's gain can be designed on either per-tick map ([`DesignModel`]): `zoh` (the default,
+//! the exact sampled continuous plant) or `ode`, the map of what the simulator really integrates:
+//! `substeps` steps of semi-implicit Euler with `h = period / substeps` ([`semi_implicit_euler`]).
+//! For the ankle with one step per tick that map has `B_d = [h²b, hb]` instead of ZOH's
+//! `≈ [h²b/2, hb]`.
+//!
+//! The one-joint plants are the `N = 1` case of [`crate::mechanical::Mechanical`]
+//! ([`Plant::mechanical`]); the N-joint conventions are in [`crate::joints`].
 
 use nalgebra::{DMatrix, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::expm::{expm, ExpmError};
+use crate::mechanical::{LinearDiscrete, Mechanical};
+
+/// Largest number of integrator steps per period of the [`DesignModel::Ode`] map (the
+/// simulator's own bound on `substeps`).
+pub const MAX_DESIGN_SUBSTEPS: u32 = 100_000;
 
 /// Default control period: 30 Hz.
 pub const DEFAULT_PERIOD_S: f64 = 1.0 / 30.0;
@@ -98,6 +113,56 @@ impl std::str::FromStr for ScenarioKind {
     }
 }
 
+/// Which per-tick map a gain is designed on (and `theory` predicts with); see the module docs.
+/// The names `zoh` / `ode` are those of every command line (`--design-model`) and parameter.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum DesignModel {
+    /// Zero-order hold of the continuous plant.
+    #[default]
+    Zoh,
+    /// `substeps` steps of semi-implicit Euler per period, as ODE integrates.
+    Ode,
+}
+
+impl DesignModel {
+    /// Both models, in the order the help texts list them.
+    pub const ALL: [DesignModel; 2] = [DesignModel::Zoh, DesignModel::Ode];
+
+    /// The name on the command line and in parameters: `zoh` or `ode`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DesignModel::Zoh => "zoh",
+            DesignModel::Ode => "ode",
+        }
+    }
+}
+
+impl std::fmt::Display for DesignModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A design-model name that is neither `zoh` nor `ode`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown design model '{0}' (zoh | ode)")]
+pub struct UnknownDesignModel(pub String);
+
+impl std::str::FromStr for DesignModel {
+    type Err = UnknownDesignModel;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        DesignModel::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownDesignModel(s.to_owned()))
+    }
+}
+
 fn default_mass() -> f64 {
     1.0
 }
@@ -167,6 +232,15 @@ pub struct Discrete {
 }
 
 impl Discrete {
+    /// The one-joint (2-state, 1-input) discrete model of `d`.
+    fn from_linear(d: &LinearDiscrete) -> Self {
+        Discrete {
+            a: Matrix2::from_iterator(d.a.iter().copied()),
+            b: Vector2::new(d.b[(0, 0)], d.b[(1, 0)]),
+            period_s: d.period_s,
+        }
+    }
+
     /// `A_d` as a dynamic matrix (for [`crate::lqr::dlqr`]).
     pub fn a_dyn(&self) -> DMatrix<f64> {
         DMatrix::from_iterator(2, 2, self.a.iter().copied())
@@ -256,36 +330,57 @@ impl Plant {
         Ok(())
     }
 
-    /// The continuous model (see the module docs).
-    pub fn continuous(&self) -> Continuous {
-        match *self {
+    /// The plant as the `N = 1` case of the mechanical model: `θ̈ = a·θ + b·u` with
+    /// `a = g/l, b = 1/(m l²)` (ankle) or `a = 0` (falling body), written directly so that the
+    /// numbers are exactly those of the formulas in the module docs.
+    pub fn mechanical(&self) -> Mechanical {
+        let (a, b) = match *self {
             Plant::Ankle {
                 mass_kg,
                 length_m,
                 gravity_m_s2,
-            } => Continuous {
-                a: Matrix2::new(0.0, 1.0, gravity_m_s2 / length_m, 0.0),
-                b: Vector2::new(0.0, 1.0 / (mass_kg * length_m * length_m)),
-            },
-            Plant::FallingBody { b } => Continuous {
-                a: Matrix2::new(0.0, 1.0, 0.0, 0.0),
-                b: Vector2::new(0.0, b),
-            },
+            } => (
+                gravity_m_s2 / length_m,
+                1.0 / (mass_kg * length_m * length_m),
+            ),
+            Plant::FallingBody { b } => (0.0, b),
+        };
+        let one = |x: f64| DMatrix::from_element(1, 1, x);
+        Mechanical {
+            name: self.name().to_string(),
+            stiffness: one(a),
+            damping: one(0.0),
+            input: one(b),
+        }
+    }
+
+    /// The continuous model (see the module docs).
+    pub fn continuous(&self) -> Continuous {
+        let c = self.mechanical().continuous();
+        Continuous {
+            a: Matrix2::from_iterator(c.a.iter().copied()),
+            b: Vector2::new(c.b[(0, 0)], c.b[(1, 0)]),
         }
     }
 
     /// Zero-order-hold discretisation at `period_s`.
     pub fn discretise(&self, period_s: f64) -> Result<Discrete, ModelError> {
+        self.discretise_with(period_s, DesignModel::Zoh, 1)
+    }
+
+    /// The per-tick map of `design_model` at `period_s` (`substeps` semi-implicit Euler steps per
+    /// period for [`DesignModel::Ode`]).
+    pub fn discretise_with(
+        &self,
+        period_s: f64,
+        design_model: DesignModel,
+        substeps: u32,
+    ) -> Result<Discrete, ModelError> {
         self.validate()?;
-        let c = self.continuous();
-        let a = DMatrix::from_iterator(2, 2, c.a.iter().copied());
-        let b = DMatrix::from_column_slice(2, 1, c.b.as_slice());
-        let (ad, bd) = zoh(&a, &b, period_s)?;
-        Ok(Discrete {
-            a: Matrix2::from_iterator(ad.iter().copied()),
-            b: Vector2::new(bd[(0, 0)], bd[(1, 0)]),
-            period_s,
-        })
+        let d = self
+            .mechanical()
+            .discretise(period_s, design_model, substeps)?;
+        Ok(Discrete::from_linear(&d))
     }
 }
 
@@ -329,123 +424,75 @@ pub fn zoh(
     ))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const H: f64 = 1.0 / 30.0;
-
-    fn close(a: f64, b: f64, tol: f64) -> bool {
-        (a - b).abs() <= tol
+/// The per-period map of `substeps` semi-implicit (symplectic) Euler steps of
+/// `ẋ = A x + B u`, `x = [q, q̇]` (ODE's integrator, `u` held over the period): with
+/// `h = period_s / substeps` each step is `q̇ ← q̇ + h·(A_q q + A_v q̇ + B_v u)`, then
+/// `q ← q + h·q̇`, i.e. `Φ = [[I + h²A_q, hI + h²A_v], [hA_q, I + hA_v]]`,
+/// `Γ = [[h²B_v], [hB_v]]`. Returns `(A_d, B_d) = (Φⁿ, Σₖ₌₀ⁿ⁻¹ ΦᵏΓ)`.
+///
+/// `A` must be `2N × 2N` of the mechanical form `[[0, I], [A_q, A_v]]` and `B` `2N × m` with zero
+/// upper rows (see [`crate::mechanical`]); anything else is a [`ModelError::Dimension`].
+pub fn semi_implicit_euler(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    period_s: f64,
+    substeps: u32,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+    if !(period_s.is_finite() && period_s > 0.0) {
+        return Err(ModelError::InvalidParameter {
+            field: "period_s",
+            reason: format!("must be finite and > 0, got {period_s}"),
+        });
     }
-
-    #[test]
-    fn normalised_ankle_known_values() {
-        let d = Plant::ankle_normalised().discretise(H).unwrap();
-        // Closed forms: A_d = [[cosh h, sinh h], [sinh h, cosh h]], B_d = [cosh h − 1, sinh h].
-        assert!(close(d.a[(0, 0)], H.cosh(), 1e-15));
-        assert!(close(d.a[(0, 1)], H.sinh(), 1e-15));
-        assert!(close(d.a[(1, 0)], H.sinh(), 1e-15));
-        assert!(close(d.a[(1, 1)], H.cosh(), 1e-15));
-        assert!(close(d.b[0], H.cosh() - 1.0, 1e-15));
-        assert!(close(d.b[1], H.sinh(), 1e-15));
-        // The rounded values the module docs quote.
-        assert!(close(d.a[(0, 0)], 1.000556, 5e-7));
-        assert!(close(d.a[(0, 1)], 0.033340, 5e-7));
-        assert!(close(d.b[0], 0.000556, 5e-7));
-        assert!(close(d.b[1], 0.033340, 5e-7));
-        // The paper's B_d[0] = 0.005 is off by ~10x: ZOH gives h²/2 to leading order.
-        assert!(close(d.b[0], H * H / 2.0, 1e-7));
-        assert!((d.b[0] - 0.005).abs() > 0.004);
+    if !(1..=MAX_DESIGN_SUBSTEPS).contains(&substeps) {
+        return Err(ModelError::InvalidParameter {
+            field: "substeps",
+            reason: format!("must be in 1..={MAX_DESIGN_SUBSTEPS}, got {substeps}"),
+        });
     }
-
-    #[test]
-    fn physical_ankle_known_values() {
-        let d = Plant::ankle_physical().discretise(H).unwrap();
-        let w = 9.81f64.sqrt();
-        assert!(close(d.a[(0, 0)], (w * H).cosh(), 1e-15));
-        assert!(close(d.a[(0, 1)], (w * H).sinh() / w, 1e-15));
-        assert!(close(d.a[(1, 0)], (w * H).sinh() * w, 1e-14));
-        assert!(close(d.b[0], ((w * H).cosh() - 1.0) / 9.81, 1e-15));
-        assert!(close(d.a[(0, 0)], 1.00545, 5e-6));
-        assert!(close(d.a[(0, 1)], 0.03339, 5e-6));
-        assert!(close(d.a[(1, 0)], 0.32759, 5e-6));
-        assert!(close(d.a[(1, 1)], 1.00545, 5e-6));
-        assert!(close(d.b[0], 0.000556, 5e-7));
-        assert!(close(d.b[1], 0.03339, 5e-6));
+    let nx = a.nrows();
+    if a.ncols() != nx || !nx.is_multiple_of(2) || nx == 0 || b.nrows() != nx {
+        return Err(ModelError::Dimension(format!(
+            "semi-implicit Euler needs A 2Nx2N and B 2Nxm, got {}x{} and {}x{}",
+            a.nrows(),
+            a.ncols(),
+            b.nrows(),
+            b.ncols()
+        )));
     }
-
-    #[test]
-    fn falling_body_is_exact_double_integrator() {
-        let b = -2.5;
-        let d = Plant::FallingBody { b }.discretise(H).unwrap();
-        assert_eq!(d.a[(1, 0)], 0.0);
-        assert!(close(d.a[(0, 0)], 1.0, 1e-15));
-        assert!(close(d.a[(0, 1)], H, 1e-15));
-        assert!(close(d.b[0], b * H * H / 2.0, 1e-15));
-        assert!(close(d.b[1], b * H, 1e-15));
-    }
-
-    #[test]
-    fn scaled_ankle_mass_and_length() {
-        let (m, l, g) = (2.0, 0.5, 9.81);
-        let p = Plant::Ankle {
-            mass_kg: m,
-            length_m: l,
-            gravity_m_s2: g,
-        };
-        let c = p.continuous();
-        assert_eq!(c.a[(1, 0)], g / l);
-        assert_eq!(c.b[1], 1.0 / (m * l * l));
-    }
-
-    #[test]
-    fn validation_and_zoh_errors() {
-        assert!(Plant::Ankle {
-            mass_kg: 0.0,
-            length_m: 1.0,
-            gravity_m_s2: 9.81
-        }
-        .validate()
-        .is_err());
-        assert!(Plant::FallingBody { b: f64::NAN }.validate().is_err());
-        let p = Plant::default();
-        assert!(matches!(
-            p.discretise(-1.0),
-            Err(ModelError::InvalidParameter {
-                field: "period_s",
-                ..
-            })
-        ));
-        assert!(p.discretise(f64::NAN).is_err());
-        let a = DMatrix::<f64>::zeros(2, 2);
-        assert!(matches!(
-            zoh(&a, &DMatrix::zeros(3, 1), 0.1),
-            Err(ModelError::Dimension(_))
+    let n = nx / 2;
+    let m = b.ncols();
+    let mechanical = a.view((0, 0), (n, n)).iter().all(|&x| x == 0.0)
+        && a.view((0, n), (n, n)) == DMatrix::<f64>::identity(n, n)
+        && b.view((0, 0), (n, m)).iter().all(|&x| x == 0.0);
+    if !mechanical {
+        return Err(ModelError::Dimension(
+            "semi-implicit Euler needs A = [[0, I], [A_q, A_v]] and B = [[0], [B_v]]".into(),
         ));
     }
-
-    #[test]
-    fn scenario_kind_names_round_trip() {
-        for k in ScenarioKind::ALL {
-            assert_eq!(k.to_string().parse::<ScenarioKind>().unwrap(), k);
-            assert_eq!(Plant::default_for(k).kind(), k);
-            let json = serde_json::to_string(&k).unwrap();
-            assert_eq!(json, format!("\"{k}\""));
-            use clap::ValueEnum;
-            assert_eq!(ScenarioKind::from_str(k.name(), false).unwrap(), k);
-        }
-        let e = "hip".parse::<ScenarioKind>().unwrap_err();
-        assert!(e.to_string().contains("'hip'"), "{e}");
+    let h = period_s / f64::from(substeps);
+    let aq = a.view((n, 0), (n, n));
+    let av = a.view((n, n), (n, n));
+    let bv = b.view((n, 0), (n, m));
+    let ident = DMatrix::<f64>::identity(n, n);
+    let mut phi = DMatrix::<f64>::zeros(nx, nx);
+    phi.view_mut((0, 0), (n, n))
+        .copy_from(&(&ident + aq * (h * h)));
+    phi.view_mut((0, n), (n, n))
+        .copy_from(&(&ident * h + av * (h * h)));
+    phi.view_mut((n, 0), (n, n)).copy_from(&(aq * h));
+    phi.view_mut((n, n), (n, n)).copy_from(&(&ident + av * h));
+    let mut gamma = DMatrix::<f64>::zeros(nx, m);
+    gamma.view_mut((0, 0), (n, m)).copy_from(&(bv * (h * h)));
+    gamma.view_mut((n, 0), (n, m)).copy_from(&(bv * h));
+    let mut ad = DMatrix::<f64>::identity(nx, nx);
+    let mut bd = DMatrix::<f64>::zeros(nx, m);
+    for _ in 0..substeps {
+        bd = &phi * bd + &gamma;
+        ad = &phi * ad;
     }
-
-    #[test]
-    fn serde_defaults() {
-        let p: Plant = serde_json::from_str(r#"{"kind":"ankle"}"#).unwrap();
-        assert_eq!(p, Plant::ankle_physical());
-        let p: Plant = serde_json::from_str(r#"{"kind":"falling_body","b":3.0}"#).unwrap();
-        assert_eq!(p, Plant::FallingBody { b: 3.0 });
-        let s = serde_json::to_string(&Plant::default()).unwrap();
-        assert_eq!(serde_json::from_str::<Plant>(&s).unwrap(), Plant::default());
-    }
+    Ok((ad, bd))
 }
+
+#[cfg(test)]
+mod tests;
