@@ -268,7 +268,9 @@ def test_bad_client_input_is_refused_and_viz_keeps_serving(stack, ros):
     # The HTTP side: malformed and refused switch requests.
     assert viz.post("/api/active_controller", b"garbage")[0] == 400
     assert viz.post("/api/active_controller", b'{"name": "a b; rm"}')[0] == 400
-    assert viz.post("/api/active_controller", b"x" * 100_000)[0] in (400, 413)
+    # Refused before its body is read; the response must still reach the client (no reset).
+    for size in (100_000, 2_000_000):
+        assert viz.post("/api/active_controller", b"x" * size)[0] == 413, size
     # A cross-site POST (another page in the user's browser) and a non-JSON one are refused.
     assert viz.post("/api/active_controller", b'{"name": "lqr"}',
                     {"Content-Type": "application/json", "Origin": "http://evil.example"})[0] == 403

@@ -13,7 +13,7 @@
 
 use std::{
     io::{BufRead, BufReader, Read, Write},
-    net::{TcpListener, TcpStream},
+    net::{Shutdown, TcpListener, TcpStream},
     sync::{
         atomic::{AtomicUsize, Ordering},
         Arc,
@@ -33,6 +33,10 @@ const MAX_HEAD_BYTES: usize = 8 * 1024;
 const MAX_BODY_BYTES: usize = 1024;
 const MAX_CONNECTIONS: usize = 32;
 const IO_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long and how much a closing connection keeps reading what the client
+/// still sends (see `linger_close`).
+const LINGER_TIMEOUT: Duration = Duration::from_secs(1);
+const MAX_LINGER_BYTES: usize = 4 * 1024 * 1024;
 
 /// What the page needs to know about the server it came from.
 #[derive(Clone, Debug)]
@@ -257,7 +261,31 @@ fn respond(mut stream: TcpStream, r: &Response) -> std::io::Result<()> {
     );
     stream.write_all(head.as_bytes())?;
     stream.write_all(&r.body)?;
-    stream.flush()
+    stream.flush()?;
+    linger_close(stream);
+    Ok(())
+}
+
+/// Close after a response the way HTTP servers must when the request may not
+/// have been read to its end (a refused body, a head over its bound): end our
+/// side, then read and discard what the client still sends, bounded in bytes
+/// and time. Closing a socket with unread input makes the kernel send a reset,
+/// which can reach the client before it has read the response: it would see
+/// "connection reset" instead of our 413.
+fn linger_close(mut stream: TcpStream) {
+    if stream.shutdown(Shutdown::Write).is_err()
+        || stream.set_read_timeout(Some(LINGER_TIMEOUT)).is_err()
+    {
+        return;
+    }
+    let mut scratch = [0u8; 8192];
+    let mut drained = 0usize;
+    while drained < MAX_LINGER_BYTES {
+        match stream.read(&mut scratch) {
+            Ok(0) | Err(_) => return,
+            Ok(n) => drained += n,
+        }
+    }
 }
 
 /// Bind `host:port` and serve the page on a background thread.
