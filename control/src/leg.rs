@@ -49,9 +49,19 @@
 //!
 //! At the defaults (`g = 9.81`) `M = [[5.0025, 1.668333], [1.668333, 0.668333]]` kg·m² and
 //! `G = [[68.67, 19.62], [19.62, 19.62]]` N·m/rad (see the unit tests).
+//!
+//! # Control
+//! [`LegGeometry::law_params`] is the leg as the control laws' plant with its default `lqr`
+//! weights and `gains` gain ([`DEFAULT_GAINS_K`]); see [`design`].
 
 use nalgebra::{DMatrix, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
+
+use crate::model::ModelError;
+
+pub mod design;
+
+pub use design::{DEFAULT_GAINS_K, PLANT_NAME};
 
 /// The joint names, in state order (`q = [θ_ankle, θ_hip]`).
 pub const JOINT_NAMES: [&str; 2] = ["ankle", "hip"];
@@ -257,6 +267,9 @@ pub enum LegGeometryError {
     /// Gravity is NaN, ∞ or negative.
     #[error("leg linearisation: gravity must be finite and >= 0, got {0} m/s²")]
     Gravity(f64),
+    /// The linearisation was refused as a control plant ([`crate::mechanical::Mechanical`]).
+    #[error(transparent)]
+    Model(#[from] ModelError),
 }
 
 fn finite(field: LinkField, value: f64) -> Result<(), LegGeometryError> {
