@@ -12,6 +12,11 @@
 //! [`control::theory::Prediction`]), an N-joint plant (`--mechanical`) per-joint columns
 //! (`theta_rad_1`, …), matrices as lists of rows and JSON of
 //! [`control::theory::JointsPrediction`].
+//!
+//! `--scenario leg` is the two-link leg of [`control::leg`] (default geometry, or
+//! `--leg-geometry`), with the leg's default weights and fixed gain
+//! ([`control::leg::LegGeometry::law_params`]). Only `theory` offers it: `sim_node` and
+//! `controller_node` run one joint, so the leg is not one of the stack's [`ScenarioKind`]s.
 #![forbid(unsafe_code)]
 
 #[path = "theory/print.rs"]
@@ -26,6 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use control::joints::Joints;
 use control::law::{JointsParams, Law};
+use control::leg::LegGeometry;
 use control::lqr::dlqr;
 use control::mechanical::Mechanical;
 use control::model::{
@@ -70,11 +76,44 @@ enum Format {
     Json,
 }
 
+/// `--scenario`: one of the stack's scenarios, or the leg (which only `theory` offers).
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+enum TheoryScenario {
+    Stack(ScenarioKind),
+    Leg,
+}
+
+impl ValueEnum for TheoryScenario {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            TheoryScenario::Stack(ScenarioKind::Ankle),
+            TheoryScenario::Stack(ScenarioKind::FallingBody),
+            TheoryScenario::Leg,
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(match self {
+            TheoryScenario::Stack(k) => k.name(),
+            TheoryScenario::Leg => control::leg::PLANT_NAME,
+        }))
+    }
+}
+
 #[derive(Args, Debug)]
 struct PredictArgs {
-    /// Plant: the ankle (inverted pendulum) or the falling body (double integrator).
+    /// Plant: ankle (inverted pendulum), falling_body (double integrator) or leg (the two-link
+    /// leg, theory only: the nodes run one joint). The leg: x = [θ_ankle, θ_hip, θ̇_ankle, θ̇_hip]
+    /// (θ_hip relative to the lower link), u = [τ_ankle, τ_hip]; defaults Q = diag(1,1,0,0),
+    /// R = I₂, and for --law gains K = [[130,37,35,11],[40,35,12,6]]; --gravity applies; one
+    /// --impulse value T is a torque T on the top link (joint forces [T, T]).
     #[arg(long, value_enum, default_value = "ankle")]
-    scenario: ScenarioKind,
+    scenario: TheoryScenario,
+    /// The leg's geometry for --scenario leg, JSON {"lower": {..}, "upper": {..}}, each
+    /// {"length_m", "mass_kg", "width_m", "com_m"?, "inertia_kgm2"?}; default lower 0.5 m 4 kg,
+    /// upper 0.5 m 8 kg, 0.05 m wide, uniform.
+    #[arg(long)]
+    leg_geometry: Option<String>,
     /// An N-joint plant instead of --scenario: JSON {"name": "..", "mass": [[..]],
     /// "gravity_stiffness": [[..]], "damping": [[..]] | null} (M q̈ = G q − D q̇ + τ, N×N each).
     #[arg(long, conflicts_with = "scenario")]
@@ -312,8 +351,8 @@ fn run_zoh(text: &str) -> Result<String, String> {
 }
 
 /// The one-joint plant of the scenario flags.
-fn scenario_plant(a: &PredictArgs) -> Result<Plant, String> {
-    let plant = match a.scenario {
+fn scenario_plant(a: &PredictArgs, kind: ScenarioKind) -> Result<Plant, String> {
+    let plant = match kind {
         ScenarioKind::Ankle => {
             if a.b.is_some() {
                 return Err("--b applies to --scenario falling_body only".into());
@@ -456,6 +495,7 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
                 (a.gravity.is_some(), "--gravity"),
                 (a.b.is_some(), "--b"),
                 (a.normalised, "--normalised"),
+                (a.leg_geometry.is_some(), "--leg-geometry"),
             ] {
                 if set {
                     return Err(format!(
@@ -467,8 +507,18 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
             let text = format!("{} ({} joints)", plant.name, plant.joints());
             run_plant(a, JointsParams::defaults_for(plant), &text, None)
         }
+        None if a.scenario == TheoryScenario::Leg => {
+            let (params, text) = leg_params(a)?;
+            run_plant(a, params, &text, None)
+        }
         None => {
-            let plant = scenario_plant(a)?;
+            let TheoryScenario::Stack(kind) = a.scenario else {
+                unreachable!("the leg is handled above")
+            };
+            if a.leg_geometry.is_some() {
+                return Err("--leg-geometry applies to --scenario leg only".into());
+            }
+            let plant = scenario_plant(a, kind)?;
             run_plant(
                 a,
                 control::law::LawParams {
@@ -481,6 +531,47 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
             )
         }
     }
+}
+
+/// The leg's law parameters and header text for `--scenario leg`.
+fn leg_params(a: &PredictArgs) -> Result<(JointsParams, String), String> {
+    for (set, flag) in [
+        (a.mass_kg.is_some(), "--mass-kg"),
+        (a.length_m.is_some(), "--length-m"),
+        (a.b.is_some(), "--b"),
+        (a.normalised, "--normalised"),
+    ] {
+        if set {
+            return Err(format!(
+                "{flag} does not apply to --scenario leg (use --leg-geometry)"
+            ));
+        }
+    }
+    let geometry: LegGeometry = match &a.leg_geometry {
+        Some(json) => {
+            serde_json::from_str(json).map_err(|e| format!("--leg-geometry JSON: {e}"))?
+        }
+        None => LegGeometry::default(),
+    };
+    let gravity = a.gravity.unwrap_or(STANDARD_GRAVITY_M_S2);
+    let params = geometry.law_params(gravity).map_err(|e| e.to_string())?;
+    let link = |l: &control::leg::LinkGeometry| {
+        format!(
+            "length_m={} mass_kg={} com_m={} inertia_kgm2={}",
+            g(l.length_m),
+            g(l.mass_kg),
+            g(l.com_m()),
+            g(l.inertia_kgm2())
+        )
+    };
+    let text = format!(
+        "leg (2 joints: {}) lower {} upper {} gravity_m_s2={}",
+        control::leg::JOINT_NAMES.join(", "),
+        link(&geometry.lower),
+        link(&geometry.upper),
+        g(gravity)
+    );
+    Ok((params, text))
 }
 
 /// Predict and print for any plant: `base` carries the plant's linear model and its default law
