@@ -13,7 +13,7 @@
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
 //!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
 //!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
-//!   ([`scenario`]), the `/diagnostics` key
+//!   ([`scenario`]) and design-model choice ([`design_model`]), the `/diagnostics` key
 //!   names ([`diagnostics`]), the nodes' log setup ([`logging`]) and flag parsing ([`cli`]);
 //!   input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
@@ -21,6 +21,7 @@
 
 pub mod cdr;
 pub mod cli;
+pub mod design_model;
 pub mod context;
 pub mod definitions;
 pub mod diagnostics;
