@@ -227,6 +227,19 @@ def semi_implicit_euler(a, b, period, substeps):
     return ad, bd
 
 
+def leg_mg(lower=(0.5, 4.0, 0.05), upper=(0.5, 8.0, 0.05), gravity=9.81):
+    """M and G of the two-link leg about upright from (length, mass, width) of uniform links:
+    centre of mass in the middle, inertia m (l² + w²) / 12 (the formulas of control::leg)."""
+    (l1, m1, w1), (l2, m2, w2) = lower, upper
+    c1, c2 = l1 / 2, l2 / 2
+    i1, i2 = m1 * (l1 ** 2 + w1 ** 2) / 12, m2 * (l2 ** 2 + w2 ** 2) / 12
+    m = np.array([[i1 + m1 * c1 ** 2 + i2 + m2 * (l1 ** 2 + c2 ** 2 + 2 * l1 * c2),
+                   i2 + m2 * (c2 ** 2 + l1 * c2)],
+                  [i2 + m2 * (c2 ** 2 + l1 * c2), i2 + m2 * c2 ** 2]])
+    g = gravity * np.array([[m1 * c1 + m2 * l1 + m2 * c2, m2 * c2], [m2 * c2, m2 * c2]])
+    return m, g
+
+
 def mechanical_json(m, g):
     return json.dumps({"name": "two_link", "mass": m.tolist(), "gravity_stiffness": g.tolist()})
 
@@ -300,6 +313,10 @@ def test_formats_have_enough_digits(theory):
         ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--q", "1,2,3"],
         ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--impulse", "1,2,3"],
         ["--mechanical", mechanical_json(TWO_LINK_M, TWO_LINK_G), "--scenario", "ankle"],
+        ["--scenario", "leg", "--mass-kg", "2"],
+        ["--scenario", "leg", "--leg-geometry", '{"upper": {"length_m": 0}}'],
+        ["--scenario", "ankle", "--leg-geometry", "{}"],
+        ["--scenario", "leg", "--k", "1,2,3,4"],
     ],
 )
 def test_bad_input_is_one_line_exit_2(theory, args):
@@ -357,3 +374,60 @@ def test_one_joint_ode_design_is_semi_implicit_euler(theory):
     k_ref, _, _ = control.dlqr(ad, bd, np.diag([1.0, 0.0]), 1.0)
     assert_rel(np.array([p["k"]]), k_ref, "ode K")
     assert p["design_model"] == "ode" and p["design_substeps"] == 1
+
+
+@pytest.mark.parametrize(
+    "design,substeps",
+    [("zoh", 1), ("ode", 1), ("ode", 33)],
+)
+def test_leg_lqr_matches_python_control(theory, design, substeps):
+    """The leg at its default geometry, 30 Hz, default weights Q = diag(1, 1, 0, 0), R = I."""
+    p = prediction(theory, "--scenario", "leg", "--law", "lqr",
+                   "--design-model", design, "--design-substeps", str(substeps),
+                   "--impulse", "0.1", "--seconds", "2")
+    assert p["plant"] == "leg" and p["joints"] == 2
+    a, b = mechanical_ab(*leg_mg())
+    np.testing.assert_allclose(p["a_c"], a, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(p["b_c"], b, rtol=1e-13, atol=1e-13)
+    if design == "zoh":
+        ad, bd = scipy_zoh(a, b, H30)
+    else:
+        ad, bd = semi_implicit_euler(a, b, H30, substeps)
+    assert_rel(p["a_d"], ad, "A_d")
+    assert_rel(p["b_d"], bd, "B_d")
+    k_ref, _, e_ref = control.dlqr(ad, bd, np.diag([1.0, 1, 0, 0]), np.eye(2))
+    assert_rel(p["k"], k_ref, f"leg {design}/{substeps}: K")
+    e = np.array([complex(z["re"], z["im"]) for z in p["poles"]])
+    assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
+    assert p["stable"]
+    # One impulse value is a torque on the top link: joint forces [T, T].
+    k = np.asarray(p["k"])
+    x = np.zeros(4)
+    for n, s in enumerate(p["samples"]):
+        np.testing.assert_allclose(s["position_rad"] + s["velocity_rad_s"], x, rtol=1e-9, atol=1e-14)
+        u = -(k @ x)
+        np.testing.assert_allclose(s["torque_nm"], u, rtol=1e-9, atol=1e-12)
+        imp = np.array([0.1, 0.1]) if n == 0 else np.zeros(2)
+        assert s["impulse_nm"] == imp.tolist()
+        x = ad @ x + bd @ (u + imp)
+
+
+def test_leg_fixed_gain_is_stable_and_geometry_applies(theory):
+    p = prediction(theory, "--scenario", "leg", "--law", "gains", "--seconds", "0.1")
+    a, b = mechanical_ab(*leg_mg())
+    ad, bd = scipy_zoh(a, b, H30)
+    k = np.asarray(p["k"])
+    assert k.shape == (2, 4)
+    rho = max(abs(np.linalg.eigvals(ad - bd @ k)))
+    assert abs(p["spectral_radius"] - rho) < 1e-10 and rho < 1
+    # The fixed gain is the default lqr gain to two significant digits.
+    k_lqr, _, _ = control.dlqr(ad, bd, np.diag([1.0, 1, 0, 0]), np.eye(2))
+    np.testing.assert_array_equal(k, [[float(f"{v:.2g}") for v in row] for row in k_lqr])
+    # A given geometry and gravity change the plant accordingly.
+    geo = {"lower": {"length_m": 0.6, "mass_kg": 3.0, "width_m": 0.04},
+           "upper": {"length_m": 0.4, "mass_kg": 10.0, "width_m": 0.08}}
+    p = prediction(theory, "--scenario", "leg", "--leg-geometry", json.dumps(geo),
+                   "--gravity", "9.0", "--seconds", "0.1")
+    a, b = mechanical_ab(*leg_mg((0.6, 3.0, 0.04), (0.4, 10.0, 0.08), 9.0))
+    np.testing.assert_allclose(p["a_c"], a, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(p["b_c"], b, rtol=1e-13, atol=1e-13)
