@@ -21,9 +21,9 @@
 
 pub mod cdr;
 pub mod cli;
-pub mod design_model;
 pub mod context;
 pub mod definitions;
+pub mod design_model;
 pub mod diagnostics;
 pub mod logging;
 pub mod param_table;
