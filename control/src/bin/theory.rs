@@ -105,7 +105,7 @@ struct PredictArgs {
     /// Plant: ankle (inverted pendulum), falling_body (double integrator) or leg (the two-link
     /// leg, theory only: the nodes run one joint). The leg: x = [θ_ankle, θ_hip, θ̇_ankle, θ̇_hip]
     /// (θ_hip relative to the lower link), u = [τ_ankle, τ_hip]; defaults Q = diag(1,1,0,0),
-    /// R = I₂, and for --law gains K = [[130,37,35,11],[40,35,12,6]]; --gravity applies; one
+    /// R = I₂, and for --law gains K with rows (130, 37, 35, 11) and (40, 35, 12, 6); --gravity applies; one
     /// --impulse value T is a torque T on the top link (joint forces [T, T]).
     #[arg(long, value_enum, default_value = "ankle")]
     scenario: TheoryScenario,

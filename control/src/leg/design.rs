@@ -97,9 +97,9 @@ mod tests {
     #[test]
     fn default_gains_are_the_lqr_gain_rounded() {
         let lqr = lqr_gain_joints(&params()).unwrap();
-        for i in 0..2 {
-            for j in 0..4 {
-                assert_eq!(round2(lqr.k[(i, j)]), DEFAULT_GAINS_K[i][j], "K[{i},{j}]");
+        for (i, row) in DEFAULT_GAINS_K.iter().enumerate() {
+            for (j, &k) in row.iter().enumerate() {
+                assert_eq!(round2(lqr.k[(i, j)]), k, "K[{i},{j}]");
             }
         }
         let rho = lqr
