@@ -19,6 +19,8 @@
 //! `controller_node` run one joint, so the leg is not one of the stack's [`ScenarioKind`]s.
 #![forbid(unsafe_code)]
 
+#[path = "theory/leg.rs"]
+mod leg;
 #[path = "theory/print.rs"]
 mod print;
 
@@ -31,13 +33,13 @@ use serde::{Deserialize, Serialize};
 
 use control::joints::Joints;
 use control::law::{JointsParams, Law};
-use control::leg::LegGeometry;
 use control::lqr::dlqr;
 use control::mechanical::Mechanical;
 use control::model::{
     zoh, DesignModel, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2,
 };
 use control::theory::{predict_joints, JointsPredictionSpec, Pole, Prediction};
+use leg::{leg_params, TheoryScenario};
 use print::{csv, g, table};
 
 #[derive(Parser, Debug)]
@@ -74,30 +76,6 @@ enum Format {
     Table,
     Csv,
     Json,
-}
-
-/// `--scenario`: one of the stack's scenarios, or the leg (which only `theory` offers).
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-enum TheoryScenario {
-    Stack(ScenarioKind),
-    Leg,
-}
-
-impl ValueEnum for TheoryScenario {
-    fn value_variants<'a>() -> &'a [Self] {
-        &[
-            TheoryScenario::Stack(ScenarioKind::Ankle),
-            TheoryScenario::Stack(ScenarioKind::FallingBody),
-            TheoryScenario::Leg,
-        ]
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(match self {
-            TheoryScenario::Stack(k) => k.name(),
-            TheoryScenario::Leg => control::leg::PLANT_NAME,
-        }))
-    }
 }
 
 #[derive(Args, Debug)]
@@ -531,47 +509,6 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
             )
         }
     }
-}
-
-/// The leg's law parameters and header text for `--scenario leg`.
-fn leg_params(a: &PredictArgs) -> Result<(JointsParams, String), String> {
-    for (set, flag) in [
-        (a.mass_kg.is_some(), "--mass-kg"),
-        (a.length_m.is_some(), "--length-m"),
-        (a.b.is_some(), "--b"),
-        (a.normalised, "--normalised"),
-    ] {
-        if set {
-            return Err(format!(
-                "{flag} does not apply to --scenario leg (use --leg-geometry)"
-            ));
-        }
-    }
-    let geometry: LegGeometry = match &a.leg_geometry {
-        Some(json) => {
-            serde_json::from_str(json).map_err(|e| format!("--leg-geometry JSON: {e}"))?
-        }
-        None => LegGeometry::default(),
-    };
-    let gravity = a.gravity.unwrap_or(STANDARD_GRAVITY_M_S2);
-    let params = geometry.law_params(gravity).map_err(|e| e.to_string())?;
-    let link = |l: &control::leg::LinkGeometry| {
-        format!(
-            "length_m={} mass_kg={} com_m={} inertia_kgm2={}",
-            g(l.length_m),
-            g(l.mass_kg),
-            g(l.com_m()),
-            g(l.inertia_kgm2())
-        )
-    };
-    let text = format!(
-        "leg (2 joints: {}) lower {} upper {} gravity_m_s2={}",
-        control::leg::JOINT_NAMES.join(", "),
-        link(&geometry.lower),
-        link(&geometry.upper),
-        g(gravity)
-    );
-    Ok((params, text))
 }
 
 /// Predict and print for any plant: `base` carries the plant's linear model and its default law
