@@ -12,8 +12,15 @@
 //! [`control::theory::Prediction`]), an N-joint plant (`--mechanical`) per-joint columns
 //! (`theta_rad_1`, …), matrices as lists of rows and JSON of
 //! [`control::theory::JointsPrediction`].
+//!
+//! `--scenario leg` is the two-link leg of [`control::leg`] (default geometry, or
+//! `--leg-geometry`), with the leg's default weights and fixed gain
+//! ([`control::leg::LegGeometry::law_params`]). Only `theory` offers it: `sim_node` and
+//! `controller_node` run one joint, so the leg is not one of the stack's [`ScenarioKind`]s.
 #![forbid(unsafe_code)]
 
+#[path = "theory/leg.rs"]
+mod leg;
 #[path = "theory/print.rs"]
 mod print;
 
@@ -32,6 +39,7 @@ use control::model::{
     zoh, DesignModel, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2,
 };
 use control::theory::{predict_joints, JointsPredictionSpec, Pole, Prediction};
+use leg::{leg_params, TheoryScenario};
 use print::{csv, g, table};
 
 #[derive(Parser, Debug)]
@@ -72,9 +80,18 @@ enum Format {
 
 #[derive(Args, Debug)]
 struct PredictArgs {
-    /// Plant: the ankle (inverted pendulum) or the falling body (double integrator).
+    /// Plant: ankle (inverted pendulum), falling_body (double integrator) or leg (the two-link
+    /// leg, theory only: the nodes run one joint). The leg: x = [θ_ankle, θ_hip, θ̇_ankle, θ̇_hip]
+    /// (θ_hip relative to the lower link), u = [τ_ankle, τ_hip]; defaults Q = diag(1,1,0,0),
+    /// R = I₂, and for --law gains K with rows (130, 37, 35, 11) and (40, 35, 12, 6); --gravity applies; one
+    /// --impulse value T is a torque T on the top link (joint forces [T, T]).
     #[arg(long, value_enum, default_value = "ankle")]
-    scenario: ScenarioKind,
+    scenario: TheoryScenario,
+    /// The leg's geometry for --scenario leg, JSON {"lower": {..}, "upper": {..}}, each
+    /// {"length_m", "mass_kg", "width_m", "com_m"?, "inertia_kgm2"?}; default lower 0.5 m 4 kg,
+    /// upper 0.5 m 8 kg, 0.05 m wide, uniform.
+    #[arg(long)]
+    leg_geometry: Option<String>,
     /// An N-joint plant instead of --scenario: JSON {"name": "..", "mass": [[..]],
     /// "gravity_stiffness": [[..]], "damping": [[..]] | null} (M q̈ = G q − D q̇ + τ, N×N each).
     #[arg(long, conflicts_with = "scenario")]
@@ -312,8 +329,8 @@ fn run_zoh(text: &str) -> Result<String, String> {
 }
 
 /// The one-joint plant of the scenario flags.
-fn scenario_plant(a: &PredictArgs) -> Result<Plant, String> {
-    let plant = match a.scenario {
+fn scenario_plant(a: &PredictArgs, kind: ScenarioKind) -> Result<Plant, String> {
+    let plant = match kind {
         ScenarioKind::Ankle => {
             if a.b.is_some() {
                 return Err("--b applies to --scenario falling_body only".into());
@@ -456,6 +473,7 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
                 (a.gravity.is_some(), "--gravity"),
                 (a.b.is_some(), "--b"),
                 (a.normalised, "--normalised"),
+                (a.leg_geometry.is_some(), "--leg-geometry"),
             ] {
                 if set {
                     return Err(format!(
@@ -467,8 +485,18 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
             let text = format!("{} ({} joints)", plant.name, plant.joints());
             run_plant(a, JointsParams::defaults_for(plant), &text, None)
         }
+        None if a.scenario == TheoryScenario::Leg => {
+            let (params, text) = leg_params(a)?;
+            run_plant(a, params, &text, None)
+        }
         None => {
-            let plant = scenario_plant(a)?;
+            let TheoryScenario::Stack(kind) = a.scenario else {
+                unreachable!("the leg is handled above")
+            };
+            if a.leg_geometry.is_some() {
+                return Err("--leg-geometry applies to --scenario leg only".into());
+            }
+            let plant = scenario_plant(a, kind)?;
             run_plant(
                 a,
                 control::law::LawParams {
