@@ -28,7 +28,9 @@ use ode::{BodyId, HingeJoint, JointParam, Mass, Surface, World};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{validate_common, CommonConfig, Stepper, MAX_ANGLE_RAD, MAX_RATE_RAD_S, V};
-use crate::scenario::{add, check_input, cross, dot, mat_vec, rot_y, scale, sub, unwrap};
+use crate::scenario::{
+    add, check_input, cross, dot, mat_vec, rot_y, scale, step_world, sub, unwrap,
+};
 use crate::{Actuation, BodyPose, SimError, TickInput};
 
 /// The leg's configuration: the shared parameters, the geometry and the world around it.
@@ -374,21 +376,11 @@ impl Leg {
             }
             let anchors = joints.map(|j| self.world.hinge_anchor(j));
             let coms = driven.map(|b| self.world.body_position(b));
-            if self.cfg.ground {
-                let surface = self.surface;
-                let stats = self.world.collide(self.max_contacts, |_| Some(surface));
-                if stats.contacts > 0 {
-                    contact = true;
-                    depth = depth.max(stats.max_depth);
-                }
+            let ground = self.cfg.ground.then_some((self.surface, self.max_contacts));
+            if let Some(d) = step_world(&mut self.world, self.h, self.stepper, ground)? {
+                contact = true;
+                depth = depth.max(d);
             }
-            if let ode::Stepper::QuickStep { .. } = self.stepper {
-                // Reproducibility of QuickStep: reset ODE's global RNG before every step.
-                self.world.reset_rng(0);
-            }
-            let stepped = self.world.step(self.h, self.stepper);
-            self.world.clear_contacts();
-            stepped?;
             for i in 0..2 {
                 applied_sum[i] += if motor[i] {
                     // The motor's torque on body 1 about the anchor, on the axis: t1 is about

@@ -461,21 +461,12 @@ impl Scenario {
             };
             let axis = self.joint_axis_world();
             let com = self.world.body_position(fb_body);
-            if let Model::Ankle { ground: true, .. } = self.model {
-                let surface = self.surface;
-                let stats = self.world.collide(self.max_contacts, |_| Some(surface));
-                if stats.contacts > 0 {
-                    contact = true;
-                    depth = depth.max(stats.max_depth);
-                }
+            let ground = matches!(self.model, Model::Ankle { ground: true, .. })
+                .then_some((self.surface, self.max_contacts));
+            if let Some(d) = step_world(&mut self.world, self.h, self.stepper, ground)? {
+                contact = true;
+                depth = depth.max(d);
             }
-            if let ode::Stepper::QuickStep { .. } = self.stepper {
-                // Reproducibility of QuickStep: reset ODE's global RNG before every step.
-                self.world.reset_rng(0);
-            }
-            let stepped = self.world.step(self.h, self.stepper);
-            self.world.clear_contacts();
-            stepped?;
             applied_sum += if motor.is_some() {
                 // Torque of the motor on body 1 about the joint anchor, projected on the axis:
                 // t1 is about body 1's centre of mass, so move it to the anchor with r × f.
@@ -583,6 +574,31 @@ impl Scenario {
             Model::FallingBody { body, leg, .. } => vec![pose("body", body), pose("leg", leg)],
         }
     }
+}
+
+/// One ODE step of a scenario's world: ground contacts first (with `ground` = the surface and
+/// the most contacts per pair), then the step; the contact joints are cleared whatever the
+/// step's outcome. Returns the deepest contact's penetration in m, if there was a contact.
+pub(crate) fn step_world(
+    world: &mut World,
+    h_s: f64,
+    stepper: ode::Stepper,
+    ground: Option<(Surface, usize)>,
+) -> Result<Option<f64>, ode::OdeError> {
+    let mut deepest = None;
+    if let Some((surface, max_contacts)) = ground {
+        let stats = world.collide(max_contacts, |_| Some(surface));
+        if stats.contacts > 0 {
+            deepest = Some(stats.max_depth);
+        }
+    }
+    if let ode::Stepper::QuickStep { .. } = stepper {
+        // Reproducibility of QuickStep: reset ODE's global RNG before every step.
+        world.reset_rng(0);
+    }
+    let stepped = world.step(h_s, stepper);
+    world.clear_contacts();
+    stepped.map(|()| deepest)
 }
 
 #[cfg(test)]
