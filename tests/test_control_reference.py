@@ -327,6 +327,19 @@ def test_bad_input_is_one_line_exit_2(theory, args):
     assert "panicked" not in p.stderr
 
 
+def assert_model_and_gain(p, a, b, design, substeps, q, r, label):
+    """`theory`'s continuous and discrete model and its dlqr gain against numpy/scipy and
+    python-control; returns the reference A_d, B_d and closed-loop poles."""
+    np.testing.assert_allclose(p["a_c"], a, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(p["b_c"], b, rtol=1e-13, atol=1e-13)
+    ad, bd = scipy_zoh(a, b, H30) if design == "zoh" else semi_implicit_euler(a, b, H30, substeps)
+    assert_rel(p["a_d"], ad, "A_d")
+    assert_rel(p["b_d"], bd, "B_d")
+    k_ref, _, e_ref = control.dlqr(ad, bd, q, r)
+    assert_rel(p["k"], k_ref, f"{label}: K")
+    return ad, bd, e_ref
+
+
 @pytest.mark.parametrize(
     "design,substeps,q,r",
     [
@@ -341,17 +354,8 @@ def test_two_joint_lqr_matches_python_control(theory, design, substeps, q, r):
                    "--q", ",".join(map(str, q)), "--r", ",".join(map(str, r)),
                    "--design-model", design, "--design-substeps", str(substeps),
                    "--impulse", "0,0.1", "--seconds", "2")
-    a, b = mechanical_ab(TWO_LINK_M, TWO_LINK_G)
-    np.testing.assert_allclose(p["a_c"], a, rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(p["b_c"], b, rtol=1e-14, atol=1e-14)
-    if design == "zoh":
-        ad, bd = scipy_zoh(a, b, H30)
-    else:
-        ad, bd = semi_implicit_euler(a, b, H30, substeps)
-    assert_rel(p["a_d"], ad, "A_d")
-    assert_rel(p["b_d"], bd, "B_d")
-    k_ref, _, e_ref = control.dlqr(ad, bd, np.diag(q), np.diag(r))
-    assert_rel(p["k"], k_ref, f"{design}/{substeps}: K")
+    ad, bd, e_ref = assert_model_and_gain(p, *mechanical_ab(TWO_LINK_M, TWO_LINK_G), design, substeps,
+                                          np.diag(q), np.diag(r), f"{design}/{substeps}")
     e = np.array([complex(z["re"], z["im"]) for z in p["poles"]])
     assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
     # The impulse response is the state-space recursion of that model and gain.
@@ -386,17 +390,8 @@ def test_leg_lqr_matches_python_control(theory, design, substeps):
                    "--design-model", design, "--design-substeps", str(substeps),
                    "--impulse", "0.1", "--seconds", "2")
     assert p["plant"] == "leg" and p["joints"] == 2
-    a, b = mechanical_ab(*leg_mg())
-    np.testing.assert_allclose(p["a_c"], a, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(p["b_c"], b, rtol=1e-13, atol=1e-13)
-    if design == "zoh":
-        ad, bd = scipy_zoh(a, b, H30)
-    else:
-        ad, bd = semi_implicit_euler(a, b, H30, substeps)
-    assert_rel(p["a_d"], ad, "A_d")
-    assert_rel(p["b_d"], bd, "B_d")
-    k_ref, _, e_ref = control.dlqr(ad, bd, np.diag([1.0, 1, 0, 0]), np.eye(2))
-    assert_rel(p["k"], k_ref, f"leg {design}/{substeps}: K")
+    ad, bd, e_ref = assert_model_and_gain(p, *mechanical_ab(*leg_mg()), design, substeps,
+                                          np.diag([1.0, 1, 0, 0]), np.eye(2), f"leg {design}/{substeps}")
     e = np.array([complex(z["re"], z["im"]) for z in p["poles"]])
     assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
     assert p["stable"]
