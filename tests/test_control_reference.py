@@ -327,6 +327,20 @@ def test_bad_input_is_one_line_exit_2(theory, args):
     assert "panicked" not in p.stderr
 
 
+def assert_impulse_response(p, ad, bd, impulse_nm):
+    """`theory`'s samples are the state-space recursion of A_d, B_d and its gain after one tick
+    of `impulse_nm` (joint torques)."""
+    k = np.asarray(p["k"])
+    x = np.zeros(ad.shape[0])
+    for n, s in enumerate(p["samples"]):
+        np.testing.assert_allclose(s["position_rad"] + s["velocity_rad_s"], x, rtol=1e-9, atol=1e-14)
+        u = -(k @ x)
+        np.testing.assert_allclose(s["torque_nm"], u, rtol=1e-9, atol=1e-12)
+        imp = np.array(impulse_nm) if n == 0 else np.zeros(len(impulse_nm))
+        assert s["impulse_nm"] == imp.tolist()
+        x = ad @ x + bd @ (u + imp)
+
+
 def assert_model_and_gain(p, a, b, design, substeps, q, r, label):
     """`theory`'s continuous and discrete model and its dlqr gain against numpy/scipy and
     python-control; returns the reference A_d, B_d and closed-loop poles."""
@@ -359,14 +373,7 @@ def test_two_joint_lqr_matches_python_control(theory, design, substeps, q, r):
     e = np.array([complex(z["re"], z["im"]) for z in p["poles"]])
     assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
     # The impulse response is the state-space recursion of that model and gain.
-    k = np.asarray(p["k"])
-    x = np.zeros(4)
-    for n, s in enumerate(p["samples"]):
-        np.testing.assert_allclose(s["position_rad"] + s["velocity_rad_s"], x, rtol=1e-9, atol=1e-14)
-        u = -(k @ x)
-        np.testing.assert_allclose(s["torque_nm"], u, rtol=1e-9, atol=1e-12)
-        imp = np.array([0.0, 0.1]) if n == 0 else np.zeros(2)
-        x = ad @ x + bd @ (u + imp)
+    assert_impulse_response(p, ad, bd, [0.0, 0.1])
 
 
 def test_one_joint_ode_design_is_semi_implicit_euler(theory):
@@ -396,15 +403,7 @@ def test_leg_lqr_matches_python_control(theory, design, substeps):
     assert np.allclose(np.sort_complex(e), np.sort_complex(np.asarray(e_ref)), rtol=1e-8, atol=1e-9)
     assert p["stable"]
     # One impulse value is a torque on the top link: joint forces [T, T].
-    k = np.asarray(p["k"])
-    x = np.zeros(4)
-    for n, s in enumerate(p["samples"]):
-        np.testing.assert_allclose(s["position_rad"] + s["velocity_rad_s"], x, rtol=1e-9, atol=1e-14)
-        u = -(k @ x)
-        np.testing.assert_allclose(s["torque_nm"], u, rtol=1e-9, atol=1e-12)
-        imp = np.array([0.1, 0.1]) if n == 0 else np.zeros(2)
-        assert s["impulse_nm"] == imp.tolist()
-        x = ad @ x + bd @ (u + imp)
+    assert_impulse_response(p, ad, bd, [0.1, 0.1])
 
 
 def test_leg_fixed_gain_is_stable_and_geometry_applies(theory):

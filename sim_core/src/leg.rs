@@ -27,9 +27,9 @@ use control::leg::{LegGeometry, LegLinearisation, Link, JOINT_NAMES};
 use ode::{BodyId, HingeJoint, JointParam, Mass, Surface, World};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{validate_common, CommonConfig, Stepper, MAX_ANGLE_RAD, MAX_RATE_RAD_S, V};
+use crate::config::{validate_common, CommonConfig, MAX_ANGLE_RAD, MAX_RATE_RAD_S, V};
 use crate::scenario::{
-    add, check_input, cross, dot, mat_vec, rot_y, scale, step_world, sub, unwrap,
+    add, check_input, cross, dot, mat_vec, new_world, rot_y, scale, step_world, sub, unwrap,
 };
 use crate::{Actuation, BodyPose, SimError, TickInput};
 
@@ -217,23 +217,8 @@ impl Leg {
         let common = cfg.common;
         let geo = cfg.geometry;
         let h = common.ode_step_s();
-        let mut world = World::new()?;
-        let (erp, cfm) = common.world_erp_cfm();
-        world.set_erp(erp)?;
-        world.set_cfm(cfm)?;
+        let (mut world, surface, stepper) = new_world(&common)?;
         world.set_gravity([0.0, 0.0, -cfg.gravity_m_s2]);
-        let (soft_erp, soft_cfm) = common.contact_erp_cfm();
-        let c = &common.contact;
-        let surface = Surface {
-            mu: c.mu,
-            bounce: (c.bounce > 0.0).then_some((c.bounce, c.bounce_vel)),
-            soft_erp: Some(soft_erp),
-            soft_cfm: Some(soft_cfm),
-        };
-        let stepper = match common.stepper {
-            Stepper::Step => ode::Stepper::Step,
-            Stepper::QuickStep { iterations } => ode::Stepper::QuickStep { iterations },
-        };
 
         let link_body = |world: &mut World, link: Link| -> Result<BodyId, SimError> {
             let g = geo.link(link);

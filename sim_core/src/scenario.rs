@@ -12,7 +12,7 @@ use control::{Command, Plant};
 use ode::{AMotorJoint, Axis, BodyId, HingeJoint, JointParam, Mass, Surface, World};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AnkleJoint, ScenarioConfig, Stepper};
+use crate::config::{AnkleJoint, CommonConfig, ScenarioConfig, Stepper};
 use crate::SimError;
 
 /// Largest accepted |torque| of any input (N·m); larger inputs are refused as absurd.
@@ -257,22 +257,7 @@ impl Scenario {
     fn build(cfg: ScenarioConfig) -> Result<Self, SimError> {
         let common = *cfg.common();
         let h = common.ode_step_s();
-        let mut world = World::new()?;
-        let (erp, cfm) = common.world_erp_cfm();
-        world.set_erp(erp)?;
-        world.set_cfm(cfm)?;
-        let (soft_erp, soft_cfm) = common.contact_erp_cfm();
-        let c = &common.contact;
-        let surface = Surface {
-            mu: c.mu,
-            bounce: (c.bounce > 0.0).then_some((c.bounce, c.bounce_vel)),
-            soft_erp: Some(soft_erp),
-            soft_cfm: Some(soft_cfm),
-        };
-        let stepper = match common.stepper {
-            Stepper::Step => ode::Stepper::Step,
-            Stepper::QuickStep { iterations } => ode::Stepper::QuickStep { iterations },
-        };
+        let (mut world, surface, stepper) = new_world(&common)?;
         let theta0 = common.initial_angle_rad;
         let omega0 = common.initial_rate_rad_s;
 
@@ -574,6 +559,28 @@ impl Scenario {
             Model::FallingBody { body, leg, .. } => vec![pose("body", body), pose("leg", leg)],
         }
     }
+}
+
+/// A scenario's empty world with the common config's ERP/CFM, and the contact surface and
+/// stepper its ticks use.
+pub(crate) fn new_world(common: &CommonConfig) -> Result<(World, Surface, ode::Stepper), SimError> {
+    let mut world = World::new()?;
+    let (erp, cfm) = common.world_erp_cfm();
+    world.set_erp(erp)?;
+    world.set_cfm(cfm)?;
+    let (soft_erp, soft_cfm) = common.contact_erp_cfm();
+    let c = &common.contact;
+    let surface = Surface {
+        mu: c.mu,
+        bounce: (c.bounce > 0.0).then_some((c.bounce, c.bounce_vel)),
+        soft_erp: Some(soft_erp),
+        soft_cfm: Some(soft_cfm),
+    };
+    let stepper = match common.stepper {
+        Stepper::Step => ode::Stepper::Step,
+        Stepper::QuickStep { iterations } => ode::Stepper::QuickStep { iterations },
+    };
+    Ok((world, surface, stepper))
 }
 
 /// One ODE step of a scenario's world: ground contacts first (with `ground` = the surface and
