@@ -305,7 +305,8 @@ def test_allow_publish_forwards_valid_impulses_only(stack, ros):
         ws.send(b"\x01" + struct.pack("<I", 1) + b"\x00garbage")
         ws.send(b"\x01" + struct.pack("<I", 1) + b" " * 100_000)  # huge payload
         ws.send(data(2, {"effort": [100.0]}))  # any other topic
-        ws.send(data(1, {"header": {"frame_id": "test"}, "wrench": {"torque": {"y": 2.0}}}))
+        ws.send(data(1, {"header": {"frame_id": "world"}, "wrench": {"torque": {"y": 2.0}}}))
+        ws.send(data(1, {"header": {"frame_id": "nowhere"}, "wrench": {"torque": {"y": 2.0}}}))  # no such link
         _, statuses = collect(ws, {}, 1.5)
     assert len([s for s in statuses if s["level"] == 2]) >= 7, statuses  # 6 bad data + 1 advert
     assert wait_until(lambda: (sim_counter(diags, "impulses", "applied") or 0) >= applied0 + 1, 10.0)

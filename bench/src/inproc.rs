@@ -13,9 +13,9 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use control::{build, Controller, Law, LawParams, State};
+use control::{build, Controller, Law, LawParams};
 use serde::Serialize;
-use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickInput, TickOutput};
+use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, Sim, SimState, TickInput};
 use sim_loop::{Supervisor, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig};
 
 use crate::procs::check_interrupted;
@@ -100,26 +100,13 @@ struct Direct {
     failed: Option<control::ControlError>,
 }
 
-fn law_state(o: &TickOutput) -> State {
-    State {
-        stamp_s: o.sim_time_s,
-        position_rad: o.theta_rad,
-        velocity_rad_s: o.omega_rad_s,
-    }
-}
-
 impl TickIo for Direct {
-    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+    fn publish_state(&mut self, _state: &SimState, _stamp_ns: i64) {}
 
-    fn offer_commands(
-        &mut self,
-        sup: &mut Supervisor,
-        state: &TickOutput,
-        stamp_ns: i64,
-    ) -> Waited {
-        match self.law.update(&law_state(state)) {
+    fn offer_commands(&mut self, sup: &mut Supervisor, state: &SimState, stamp_ns: i64) -> Waited {
+        match self.law.update_joints(&state.joints_state()) {
             Ok(cmd) => {
-                sup.offer(CONTROLLER, stamp_ns, Actuation::from(cmd));
+                sup.offer(CONTROLLER, stamp_ns, cmd);
                 Waited::Got
             }
             Err(e) => {
@@ -132,7 +119,7 @@ impl TickIo for Direct {
 
 /// In-process lockstep ticks/s over about `seconds` (gains law, default K).
 pub fn lockstep_in_process(rate_hz: f64, seconds: f64) -> anyhow::Result<f64> {
-    let sim = Scenario::new(&lockstep_scenario(rate_hz)).context("scenario")?;
+    let sim = Sim::new(&lockstep_scenario(rate_hz)).context("scenario")?;
     let params = LawParams {
         period_s: 1.0 / rate_hz,
         ..LawParams::default()
@@ -143,7 +130,7 @@ pub fn lockstep_in_process(rate_hz: f64, seconds: f64) -> anyhow::Result<f64> {
     };
     let sup = Supervisor::new(WatchdogConfig::default(), SwitchGate::new(0), CONTROLLER);
     let mut core = TickCore::new(sim, sup, Vec::new());
-    io.law.activate(&law_state(core.state()));
+    io.law.activate_joints(&core.state().joints_state());
     let budget = Duration::from_secs_f64(seconds);
     let start = Instant::now();
     let mut ticks = 0u64;

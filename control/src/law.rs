@@ -81,6 +81,24 @@ impl State {
     }
 }
 
+impl From<Command> for JointsCommand {
+    /// The same command as a one-joint [`JointsCommand`].
+    fn from(c: Command) -> Self {
+        match c {
+            Command::Torque { torque_nm } => JointsCommand::Torque {
+                torque_nm: Joints::one(torque_nm),
+            },
+            Command::Motor {
+                velocity_rad_s,
+                max_torque_nm,
+            } => JointsCommand::Motor {
+                velocity_rad_s: Joints::one(velocity_rad_s),
+                max_torque_nm: Joints::one(max_torque_nm),
+            },
+        }
+    }
+}
+
 impl Command {
     /// The one-joint command of a one-joint [`JointsCommand`]; another joint count is a
     /// [`ControlError::Joints`].

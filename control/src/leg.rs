@@ -87,7 +87,7 @@ impl Link {
     pub const ALL: [Link; 2] = [Link::Lower, Link::Upper];
 
     /// `"lower"` or `"upper"`.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Link::Lower => "lower",
             Link::Upper => "upper",

@@ -66,8 +66,8 @@ pub enum ModelError {
     Expm(#[from] ExpmError),
 }
 
-/// Which of the paper's two experiments: the names used by every command line (`--scenario`),
-/// params file and parameter (`scenario`) of the stack.
+/// Which experiment: the paper's two one-joint scenarios or the two-link leg. The names are those
+/// of every command line (`--scenario`), params file and parameter (`scenario`) of the stack.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 #[value(rename_all = "snake_case")]
@@ -76,18 +76,40 @@ pub enum ScenarioKind {
     Ankle,
     /// The free-falling body with an actuated hip.
     FallingBody,
+    /// The two-link leg (a double inverted pendulum on the `ankle` and `hip` hinges).
+    Leg,
 }
 
 impl ScenarioKind {
-    /// Both kinds, in the order the help texts list them.
-    pub const ALL: [ScenarioKind; 2] = [ScenarioKind::Ankle, ScenarioKind::FallingBody];
+    /// Every kind, in the order the help texts list them.
+    pub const ALL: [ScenarioKind; 3] = [
+        ScenarioKind::Ankle,
+        ScenarioKind::FallingBody,
+        ScenarioKind::Leg,
+    ];
 
-    /// The name on the command line and in parameters: `ankle` or `falling_body`.
+    /// The name on the command line and in parameters: `ankle`, `falling_body` or `leg`.
     pub fn name(self) -> &'static str {
         match self {
             ScenarioKind::Ankle => "ankle",
             ScenarioKind::FallingBody => "falling_body",
+            ScenarioKind::Leg => crate::leg::PLANT_NAME,
         }
+    }
+
+    /// The joints the scenario's sim publishes, in the order of its states and of the laws'
+    /// `x = [q, q̇]`: `[ankle]`, `[hip]` or `[ankle, hip]`.
+    pub fn joint_names(self) -> &'static [&'static str] {
+        match self {
+            ScenarioKind::Ankle => &[crate::leg::JOINT_NAMES[0]],
+            ScenarioKind::FallingBody => &[crate::leg::JOINT_NAMES[1]],
+            ScenarioKind::Leg => &crate::leg::JOINT_NAMES,
+        }
+    }
+
+    /// Number of joints ([`Self::joint_names`]).
+    pub fn joints(self) -> usize {
+        self.joint_names().len()
     }
 }
 
@@ -99,7 +121,7 @@ impl std::fmt::Display for ScenarioKind {
 
 /// A scenario name that is neither `ankle` nor `falling_body`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown scenario '{0}' (ankle | falling_body)")]
+#[error("unknown scenario '{0}' (ankle | falling_body | leg)")]
 pub struct UnknownScenario(pub String);
 
 impl std::str::FromStr for ScenarioKind {
@@ -278,11 +300,14 @@ impl Plant {
         }
     }
 
-    /// The default plant of a scenario: the physical ankle, or `b = 1` for the falling body.
-    pub fn default_for(kind: ScenarioKind) -> Self {
+    /// The default plant of a one-joint scenario: the physical ankle, or `b = 1` for the
+    /// falling body; `None` for the leg, whose model is a [`crate::mechanical::Mechanical`]
+    /// ([`crate::leg::LegGeometry::law_params`]).
+    pub fn default_for(kind: ScenarioKind) -> Option<Self> {
         match kind {
-            ScenarioKind::Ankle => Plant::ankle_physical(),
-            ScenarioKind::FallingBody => Plant::FallingBody { b: default_b() },
+            ScenarioKind::Ankle => Some(Plant::ankle_physical()),
+            ScenarioKind::FallingBody => Some(Plant::FallingBody { b: default_b() }),
+            ScenarioKind::Leg => None,
         }
     }
 

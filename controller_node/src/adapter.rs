@@ -1,53 +1,154 @@
 //! Conversions between the wire (`sensor_msgs/JointState`) and the law's
-//! [`State`] / [`Command`]. Pure functions: the node calls them per message.
+//! [`JointsState`] / [`JointsCommand`], matched by joint name. Pure: the node
+//! calls them per message.
+//!
+//! A controller's model has N joints. [`JointNames`] holds their names in the
+//! model's order: the scenario's (`[ankle, hip]` for the leg), the one given
+//! with `joint`, or — for a one-joint model without `joint` — the name of
+//! the first state answered (learned). A state is answered only if its names
+//! are exactly that set (in any order); its values are put into the model's
+//! order by name, and the command names every joint in the model's order.
 
-use control::law::{Command, State};
+use control::{Joints, JointsCommand, JointsState, MAX_JOINTS};
 use msgs::{Header, JointState};
 
 /// Why an incoming state was not answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StateReject {
-    /// name/position/velocity lengths do not describe one joint.
+    /// name/position/velocity lengths do not describe the model's joints.
     BadLength,
-    /// Not the joint this controller is configured for.
+    /// A name that is not one of the model's joints, or one given twice.
     WrongJoint,
     /// NaN or ±∞ in position or velocity, or an invalid stamp.
     NonFinite,
 }
 
-/// Read the one-joint state the sim publishes on `/joint_states`.
-/// `joint`: only accept this joint name (None: whatever the sim names).
-pub fn state_from_msg(msg: &JointState, joint: Option<&str>) -> Result<State, StateReject> {
-    if msg.name.len() != 1 || msg.position.len() != 1 || msg.velocity.len() != 1 {
-        return Err(StateReject::BadLength);
-    }
-    if let Some(j) = joint {
-        if msg.name[0] != j {
-            return Err(StateReject::WrongJoint);
+/// The model's joint names (see the module docs).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JointNames {
+    joints: usize,
+    names: Option<Vec<String>>,
+    fixed: bool,
+}
+
+impl JointNames {
+    /// Fixed names, in the model's order.
+    pub fn fixed(names: &[&str]) -> Self {
+        JointNames {
+            joints: names.len(),
+            names: Some(names.iter().map(|n| (*n).to_owned()).collect()),
+            fixed: true,
         }
     }
-    let (p, v) = (msg.position[0], msg.velocity[0]);
-    if !p.is_finite() || !v.is_finite() || !msg.header.stamp.is_valid() {
+
+    /// `joints` joints whose names the first answered state gives.
+    pub fn learned(joints: usize) -> Self {
+        JointNames {
+            joints,
+            names: None,
+            fixed: false,
+        }
+    }
+
+    /// Forget learned names (a new sim instance is followed: it names its
+    /// joint afresh). Fixed names stay.
+    pub fn forget_learned(&mut self) {
+        if !self.fixed {
+            self.names = None;
+        }
+    }
+
+    /// The names, once known.
+    pub fn names(&self) -> Option<&[String]> {
+        self.names.as_deref()
+    }
+}
+
+/// Read a state the sim publishes on `/joint_states` into the model's joint
+/// order (learning the names on the first valid one if they are not fixed).
+pub fn state_from_msg(
+    msg: &JointState,
+    model: &mut JointNames,
+) -> Result<JointsState, StateReject> {
+    let n = model.joints;
+    if n == 0 || n > MAX_JOINTS {
+        return Err(StateReject::BadLength);
+    }
+    if msg.name.len() != n || msg.position.len() != n || msg.velocity.len() != n {
+        return Err(StateReject::BadLength);
+    }
+    let mut slot = [0usize; MAX_JOINTS];
+    match &model.names {
+        Some(names) => {
+            let mut seen = [false; MAX_JOINTS];
+            for (k, name) in msg.name.iter().enumerate() {
+                match names.iter().position(|m| m == name) {
+                    Some(i) if !seen[i] => {
+                        seen[i] = true;
+                        slot[k] = i;
+                    }
+                    _ => return Err(StateReject::WrongJoint),
+                }
+            }
+        }
+        None => {
+            for (k, name) in msg.name.iter().enumerate() {
+                if msg.name[..k].contains(name) {
+                    return Err(StateReject::WrongJoint);
+                }
+                slot[k] = k;
+            }
+        }
+    }
+    let finite = msg
+        .position
+        .iter()
+        .chain(&msg.velocity)
+        .all(|v| v.is_finite());
+    if !finite || !msg.header.stamp.is_valid() {
         return Err(StateReject::NonFinite);
     }
-    Ok(State {
+    let mut position_rad = Joints::filled(n, 0.0).map_err(|_| StateReject::BadLength)?;
+    let mut velocity_rad_s = position_rad;
+    for k in 0..n {
+        position_rad[slot[k]] = msg.position[k];
+        velocity_rad_s[slot[k]] = msg.velocity[k];
+    }
+    if model.names.is_none() {
+        model.names = Some(msg.name.clone());
+    }
+    Ok(JointsState {
         stamp_s: msg.header.stamp.as_secs_f64(),
-        position_rad: p,
-        velocity_rad_s: v,
+        position_rad,
+        velocity_rad_s,
     })
 }
 
-/// The `/joint_command` answering `state_msg`: same stamp, same joint name,
-/// the given frame_id (see [`crate::state_guard::command_frame_id`]).
-pub fn command_msg(state_msg: &JointState, frame_id: &str, cmd: Command) -> JointState {
-    let header = Header::new(state_msg.header.stamp, frame_id);
-    let joint = state_msg.name.first().cloned().unwrap_or_default();
-    match cmd {
-        Command::Torque { torque_nm } => JointState::torque_command(header, joint, torque_nm),
-        Command::Motor {
+/// The `/joint_command` answering `state_msg` (same stamp) from `frame_id`:
+/// one entry per joint of `names` (the model's order), `effort = [τ…]` for a
+/// torque command, `velocity = [v…]` with `effort = [max τ…]` for the servo.
+pub fn command_msg(
+    state_msg: &JointState,
+    frame_id: &str,
+    names: &[String],
+    cmd: &JointsCommand,
+) -> JointState {
+    let (velocity, effort) = match cmd {
+        JointsCommand::Torque { torque_nm } => (Vec::new(), torque_nm.as_slice().to_vec()),
+        JointsCommand::Motor {
             velocity_rad_s,
             max_torque_nm,
-        } => JointState::velocity_command(header, joint, velocity_rad_s, max_torque_nm),
+        } => (
+            velocity_rad_s.as_slice().to_vec(),
+            max_torque_nm.as_slice().to_vec(),
+        ),
+    };
+    JointState {
+        header: Header::new(state_msg.header.stamp, frame_id),
+        name: names.to_vec(),
+        position: Vec::new(),
+        velocity,
+        effort,
     }
 }
 
@@ -56,56 +157,104 @@ mod tests {
     use super::*;
     use msgs::Time;
 
-    fn st(name: &str, p: f64, v: f64) -> JointState {
-        JointState::single(
-            Header::new(
+    fn st(names: &[&str], p: &[f64], v: &[f64]) -> JointState {
+        JointState {
+            header: Header::new(
                 Time {
                     sec: 2,
                     nanosec: 500_000_000,
                 },
                 "",
             ),
-            name,
-            p,
-            v,
-            0.0,
-        )
+            name: names.iter().map(|s| s.to_string()).collect(),
+            position: p.to_vec(),
+            velocity: v.to_vec(),
+            effort: vec![0.0; p.len()],
+        }
     }
 
     #[test]
     fn reads_state_and_answers_with_the_same_stamp() {
-        let m = st("ankle", 0.1, -0.2);
-        let s = state_from_msg(&m, Some("ankle")).unwrap();
+        let m = st(&["ankle"], &[0.1], &[-0.2]);
+        let mut model = JointNames::learned(1);
+        let s = state_from_msg(&m, &mut model).unwrap();
         assert_eq!(s.stamp_s, 2.5);
-        assert_eq!((s.position_rad, s.velocity_rad_s), (0.1, -0.2));
-        let c = command_msg(&m, "lqr", Command::Torque { torque_nm: -1.5 });
+        assert_eq!((s.position_rad[0], s.velocity_rad_s[0]), (0.1, -0.2));
+        assert_eq!(model.names().unwrap(), ["ankle"]);
+        let names = model.names().unwrap().to_vec();
+        let torque = JointsCommand::Torque {
+            torque_nm: Joints::one(-1.5),
+        };
+        let c = command_msg(&m, "lqr", &names, &torque);
         assert_eq!(c.header.stamp, m.header.stamp);
         assert_eq!(c.header.frame_id, "lqr");
         assert_eq!(c.name, vec!["ankle".to_string()]);
         assert_eq!((c.effort.clone(), c.velocity.len()), (vec![-1.5], 0));
-        let c = command_msg(
-            &m,
-            "servo",
-            Command::Motor {
-                velocity_rad_s: 0.5,
-                max_torque_nm: 20.0,
-            },
-        );
+        let motor = JointsCommand::Motor {
+            velocity_rad_s: Joints::one(0.5),
+            max_torque_nm: Joints::one(20.0),
+        };
+        let c = command_msg(&m, "servo", &names, &motor);
         assert_eq!((c.velocity, c.effort), (vec![0.5], vec![20.0]));
+        // Learned: another joint is refused from now on.
+        let other = st(&["hip"], &[0.0], &[0.0]);
+        assert_eq!(
+            state_from_msg(&other, &mut model),
+            Err(StateReject::WrongJoint)
+        );
     }
 
     #[test]
-    fn rejects_bad_states() {
+    fn two_joints_are_put_in_the_models_order_by_name() {
+        let mut model = JointNames::fixed(&["ankle", "hip"]);
+        let a =
+            state_from_msg(&st(&["ankle", "hip"], &[0.1, 0.2], &[1.0, 2.0]), &mut model).unwrap();
+        let b =
+            state_from_msg(&st(&["hip", "ankle"], &[0.2, 0.1], &[2.0, 1.0]), &mut model).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.position_rad.as_slice(), [0.1, 0.2]);
+        for (bad, why) in [
+            (st(&["ankle"], &[0.1], &[1.0]), StateReject::BadLength),
+            (
+                st(&["ankle", "hip", "knee"], &[0.0; 3], &[0.0; 3]),
+                StateReject::BadLength,
+            ),
+            (
+                st(&["ankle", "ankle"], &[0.0; 2], &[0.0; 2]),
+                StateReject::WrongJoint,
+            ),
+            (
+                st(&["ankle", "knee"], &[0.0; 2], &[0.0; 2]),
+                StateReject::WrongJoint,
+            ),
+            (
+                st(&["ankle", "hip"], &[0.0, f64::NAN], &[0.0; 2]),
+                StateReject::NonFinite,
+            ),
+            (
+                st(&["ankle", "hip"], &[0.0; 2], &[0.0]),
+                StateReject::BadLength,
+            ),
+        ] {
+            assert_eq!(state_from_msg(&bad, &mut model), Err(why), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn rejects_bad_one_joint_states() {
+        let mut model = JointNames::learned(1);
         assert_eq!(
-            state_from_msg(&st("ankle", f64::NAN, 0.0), None),
+            state_from_msg(&st(&["ankle"], &[f64::NAN], &[0.0]), &mut model),
             Err(StateReject::NonFinite)
         );
+        assert_eq!(model.names(), None, "nothing learned from a refused state");
+        let mut fixed = JointNames::fixed(&["ankle"]);
         assert_eq!(
-            state_from_msg(&st("hip", 0.0, 0.0), Some("ankle")),
+            state_from_msg(&st(&["hip"], &[0.0], &[0.0]), &mut fixed),
             Err(StateReject::WrongJoint)
         );
-        let mut m = st("ankle", 0.0, 0.0);
+        let mut m = st(&["ankle"], &[0.0], &[0.0]);
         m.velocity.clear();
-        assert_eq!(state_from_msg(&m, None), Err(StateReject::BadLength));
+        assert_eq!(state_from_msg(&m, &mut model), Err(StateReject::BadLength));
     }
 }

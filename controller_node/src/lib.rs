@@ -1,14 +1,16 @@
 //! `controller_node`: one control law of the [`control`] crate as a ROS 2
-//! node. [`params`] is its parameter table; [`config`] turns flags and a
-//! params YAML into a [`control::LawParams`] through it;
+//! node, for one joint or N. [`params`] is its parameter table; [`config`]
+//! turns flags and a params YAML into a [`design::Design`] through it;
 //! [`adapter`] converts between `sensor_msgs/JointState` and the law's
-//! `State`/`Command` and [`state_guard`] picks the one sim instance answered
-//! (both pure, tested without DDS); [`node`] is the DDS shell.
+//! `JointsState`/`JointsCommand` by joint name and [`state_guard`] picks the
+//! one sim instance answered (both pure, tested without DDS); [`node`] is the
+//! DDS shell.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod adapter;
 pub mod config;
+pub mod design;
 pub mod node;
 pub mod params;
 pub mod state_guard;

@@ -11,15 +11,17 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Context as _;
-use control::law::{build, Controller, LawParams, State};
+use control::law::Controller;
+use control::{JointsState, ScenarioKind};
 use futures::StreamExt;
 
 use msgs::{qos, topics, JointState, RosMessage, StringMsg};
 use ros2_client::{Name, NodeName, NodeOptions, Publisher};
 use tracing::{info, warn};
 
-use crate::adapter::{command_msg, state_from_msg};
-use crate::config::{apply_parameter, declared, ControllerConfig};
+use crate::adapter::{command_msg, state_from_msg, JointNames};
+use crate::config::{apply_parameter, build_design, declared, ControllerConfig};
+use crate::design::{row_major, Design};
 use crate::state_guard::{command_frame_id, Admit, StateGuard};
 
 /// A reconfigured law waiting to be swapped in.
@@ -29,7 +31,7 @@ struct Pending {
 }
 
 struct Shared {
-    params: Mutex<LawParams>,
+    params: Mutex<Design>,
     pending: Mutex<Pending>,
     has_pending: AtomicBool,
     started: AtomicBool,
@@ -51,8 +53,14 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
     }
-    let mut controller = build(cfg.law, &cfg.params).context("building the law")?;
-    let k_now = controller.gain().unwrap_or(cfg.params.k);
+    let design = cfg.design();
+    let mut controller = build_design(cfg.law, &design).context("building the law")?;
+    let k_now = controller.gain_matrix().map(row_major).unwrap_or_else(|| {
+        design
+            .law_params()
+            .map(|p| row_major(&p.k))
+            .unwrap_or_default()
+    });
     info!(
         "controller '{}': law {} {:?}",
         cfg.name,
@@ -61,7 +69,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     );
 
     let shared = Arc::new(Shared {
-        params: Mutex::new(cfg.params),
+        params: Mutex::new(design.clone()),
         pending: Mutex::new(Pending::default()),
         has_pending: AtomicBool::new(false),
         started: AtomicBool::new(false),
@@ -84,7 +92,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
             if !vs.started.load(Ordering::Acquire) {
                 return Ok(());
             }
-            let p = *vs.params.lock().unwrap_or_else(|e| e.into_inner());
+            let p = vs.params.lock().unwrap_or_else(|e| e.into_inner()).clone();
             apply_parameter(law, &p, name, value)
                 .map(|_| ())
                 .map_err(|e| e.to_string())
@@ -95,7 +103,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
             }
             let mut p = acts.params.lock().unwrap_or_else(|e| e.into_inner());
             let next = apply_parameter(law, &p, name, value).map_err(|e| e.to_string())?;
-            let c = build(law, &next).map_err(|e| e.to_string())?;
+            let c = build_design(law, &next).map_err(|e| e.to_string())?;
             info!(
                 "parameter {name} = {value:?}: new law ready {:?}",
                 c.describe()
@@ -152,15 +160,20 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
 
     let counters = Counters::default();
     let mut is_active = false;
-    let mut last_state = State::default();
+    let mut model = match (cfg.scenario, &cfg.joint) {
+        (ScenarioKind::Leg, _) => JointNames::fixed(ScenarioKind::Leg.joint_names()),
+        (_, Some(j)) => JointNames::fixed(&[j.as_str()]),
+        (_, None) => JointNames::learned(design.joints()),
+    };
+    let mut last_state: Option<JointsState> = None;
     let name = cfg.name.clone();
-    let joint = cfg.joint.clone();
     // Follow a new sim instance after 10 periods without the followed one.
     let mut guard = StateGuard::new(Duration::from_secs_f64(
         10.0 * shared
             .params
             .lock()
             .unwrap_or_else(|e| e.into_inner())
+            .one
             .period_s,
     ));
 
@@ -183,21 +196,24 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     counters.states.fetch_add(1, Ordering::Relaxed);
                     if shared.has_pending.swap(false, Ordering::Acquire) {
                         if let Some(mut c) = shared.pending.lock().unwrap_or_else(|e| e.into_inner()).controller.take() {
-                            if is_active {
-                                c.activate(&last_state);
+                            if let (true, Some(s)) = (is_active, &last_state) {
+                                c.activate_joints(s);
                             }
                             controller = c;
-                            if let Some(k) = controller.gain() {
-                                info!("law swapped in; K = {k:?}");
+                            if let Some(k) = controller.gain_matrix() {
+                                info!("law swapped in; K = {:?}", row_major(k));
                             }
                         }
                     }
                     match guard.admit(&msg.header.frame_id, std::time::Instant::now()) {
                         Admit::Answer => {}
-                        Admit::Follow { from } => match from {
-                            None => info!("following sim instance '{}'", msg.header.frame_id),
-                            Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.header.frame_id),
-                        },
+                        Admit::Follow { from } => {
+                            model.forget_learned();
+                            match from {
+                                None => info!("following sim instance '{}'", msg.header.frame_id),
+                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.header.frame_id),
+                            }
+                        }
                         Admit::Refuse { first } => {
                             counters.refused_states.fetch_add(1, Ordering::Relaxed);
                             if first {
@@ -216,19 +232,24 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             continue;
                         }
                     }
-                    let state = match state_from_msg(&msg, joint.as_deref()) {
+                    let state = match state_from_msg(&msg, &mut model) {
                         Ok(s) => s,
                         Err(r) => {
                             if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
-                                warn!("state rejected ({r:?}): not answered");
+                                warn!(
+                                    "state rejected ({r:?}): joints {:?} do not match the model's {:?}; not answered",
+                                    msgs::param_table::truncate(&format!("{:?}", msg.name), 120),
+                                    model.names()
+                                );
                             }
                             continue;
                         }
                     };
-                    last_state = state;
-                    match controller.update(&state) {
+                    last_state = Some(state);
+                    match controller.update_joints(&state) {
                         Ok(cmd) => {
-                            if let Err(e) = commands.publish(command_msg(&msg, &command_frame_id(&name, &msg.header.frame_id), cmd)) {
+                            let names = model.names().unwrap_or_default();
+                            if let Err(e) = commands.publish(command_msg(&msg, &command_frame_id(&name, &msg.header.frame_id), names, &cmd)) {
                                 warn!("publishing /joint_command failed: {e:?}");
                             } else {
                                 counters.commands.fetch_add(1, Ordering::Relaxed);
@@ -245,7 +266,9 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     if let Some(Ok((msg, _))) = a {
                         let now_active = msg.data == name;
                         if now_active && !is_active {
-                            controller.activate(&last_state);
+                            if let Some(s) = &last_state {
+                                controller.activate_joints(s);
+                            }
                             info!("now active");
                         } else if !now_active && is_active {
                             controller.deactivate();

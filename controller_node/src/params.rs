@@ -4,6 +4,7 @@
 //! the parameters with their descriptors and checks every run-time set by
 //! the same rule before the law itself validates the result.
 
+use msgs::design_model::DesignModel;
 use msgs::param_table::{spec, Access, Choice, Default, ParamKind, ParamTable, Rule};
 use msgs::scenario::ScenarioKind;
 
@@ -30,7 +31,7 @@ const POSITIVE: Rule = Rule::FloatRange {
 };
 
 use Access::{ReadOnly, Runtime};
-use ParamKind::{Double, DoubleArray, String as Str};
+use ParamKind::{Double, DoubleArray, Integer, String as Str};
 
 /// Every parameter of `controller_node`.
 pub const TABLE: ParamTable<Apply> = ParamTable(&[
@@ -87,11 +88,33 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         Str,
         Default::Str("ankle"),
         "",
-        "plant model for the design",
+        "plant model for the design: ankle, falling_body or the two-link leg",
         Rule::OneOf(ScenarioKind::NAMES),
         ReadOnly,
-        false,
+        true,
         Apply::StartUp,
+    ),
+    spec(
+        "design_model",
+        Str,
+        Default::Str("zoh"),
+        "",
+        "the per-tick map the lqr gain is designed on: zoh (zero-order hold) or ode (design_substeps semi-implicit Euler steps, as ODE integrates)",
+        Rule::OneOf(DesignModel::NAMES),
+        Runtime,
+        true,
+        Apply::Law,
+    ),
+    spec(
+        "design_substeps",
+        Integer,
+        Default::Integer(1),
+        "steps",
+        "semi-implicit Euler steps per period of the ode design model (the sim's substeps)",
+        Rule::IntRange { min: 1, max: 100_000 },
+        Runtime,
+        true,
+        Apply::Law,
     ),
     spec(
         "joint",
@@ -109,8 +132,8 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         DoubleArray,
         Default::Derived("gains: 320, 25; lqr: computed by dlqr"),
         "N·m/rad, N·m·s/rad",
-        "state-feedback gain K1, K2 (u = -K·x); for lqr it is computed from q, r and the plant",
-        Rule::ArrayLen(&[2]),
+        "state-feedback gain K (u = -K·x): K1, K2; leg: the 2x4 matrix row-major; for lqr it is computed from q, r and the plant",
+        Rule::ArrayLen(&[2, 8]),
         Runtime,
         true,
         Apply::Law,
@@ -120,8 +143,8 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         DoubleArray,
         Default::Derived("the law's default"),
         "",
-        "LQR state weight: q11, q22 (diagonal) or q11, q12, q21, q22",
-        Rule::ArrayLen(&[2, 4]),
+        "LQR state weight: q11, q22 (diagonal) or q11, q12, q21, q22; leg: 4 diagonal entries or the 4x4 matrix row-major",
+        Rule::ArrayLen(&[2, 4, 16]),
         Runtime,
         true,
         Apply::Law,

@@ -1,8 +1,9 @@
 //! Flags + params YAML → law → answering a state on the wire, without DDS.
 
-use control::law::{build, Law};
-use controller_node::adapter::{command_msg, state_from_msg};
-use controller_node::config::{apply_parameter, Cli, ControllerConfig};
+use control::law::Law;
+use control::ScenarioKind;
+use controller_node::adapter::{command_msg, state_from_msg, JointNames};
+use controller_node::config::{apply_parameter, build_design, Cli, ControllerConfig};
 use msgs::{Header, JointState, Time};
 use ros2_client::ParameterValue;
 
@@ -29,7 +30,7 @@ fn params_file_then_flags_then_a_state_answered_with_the_same_stamp() {
     };
     let cfg = ControllerConfig::resolve(&cli).unwrap();
     assert_eq!(cfg.params.k, [500.0, 40.0]);
-    let mut law = build(cfg.law, &cfg.params).unwrap();
+    let mut law = build_design(cfg.law, &cfg.design()).unwrap();
     let msg = JointState::single(
         Header::new(
             Time {
@@ -43,8 +44,10 @@ fn params_file_then_flags_then_a_state_answered_with_the_same_stamp() {
         -0.5,
         0.0,
     );
-    let state = state_from_msg(&msg, Some("ankle")).unwrap();
-    let cmd = command_msg(&msg, &cfg.name, law.update(&state).unwrap());
+    let mut model = JointNames::fixed(&["ankle"]);
+    let state = state_from_msg(&msg, &mut model).unwrap();
+    let names = model.names().unwrap();
+    let cmd = command_msg(&msg, &cfg.name, names, &law.update_joints(&state).unwrap());
     assert_eq!(cmd.header.stamp, msg.header.stamp);
     assert_eq!(cmd.header.frame_id, "stiff");
     // u = −K·(x − [target, 0]) = −(500·0.1 + 40·(−0.5)) = −30.
@@ -76,19 +79,80 @@ fn lqr_retunes_over_parameters_and_refuses_bad_weights() {
         ..Cli::default()
     })
     .unwrap();
-    let k0 = build(cfg.law, &cfg.params).unwrap().gain().unwrap();
+    let k0 = build_design(cfg.law, &cfg.design())
+        .unwrap()
+        .gain()
+        .unwrap();
     let p = apply_parameter(
         cfg.law,
-        &cfg.params,
+        &cfg.design(),
         "q",
         &ParameterValue::DoubleArray(vec![100.0, 0.0, 0.0, 1.0]),
     )
     .unwrap();
-    let k1 = build(cfg.law, &p).unwrap().gain().unwrap();
+    let k1 = build_design(cfg.law, &p).unwrap().gain().unwrap();
     assert!(
         k1[0] > k0[0],
         "heavier θ weight gives a stiffer K: {k0:?} -> {k1:?}"
     );
-    let e = apply_parameter(cfg.law, &cfg.params, "r", &ParameterValue::Double(-1.0)).unwrap_err();
+    let e =
+        apply_parameter(cfg.law, &cfg.design(), "r", &ParameterValue::Double(-1.0)).unwrap_err();
     assert!(e.to_string().to_lowercase().contains("r"), "{e}");
+}
+
+#[test]
+fn a_leg_controller_answers_both_joints_by_name() {
+    for law in [Law::Lqr, Law::Gains] {
+        let cfg = ControllerConfig::resolve(&Cli {
+            law: Some(law),
+            scenario: Some(ScenarioKind::Leg),
+            ..Cli::default()
+        })
+        .unwrap();
+        let mut c = build_design(cfg.law, &cfg.design()).unwrap();
+        let mut model = JointNames::fixed(ScenarioKind::Leg.joint_names());
+        let mut msg = JointState::single(
+            Header::new(Time { sec: 1, nanosec: 0 }, ""),
+            "hip",
+            0.0,
+            0.0,
+            0.0,
+        );
+        // Names in the other order than the model's: matched by name.
+        msg.name = vec!["hip".into(), "ankle".into()];
+        msg.position = vec![-0.02, 0.01];
+        msg.velocity = vec![0.0, 0.0];
+        msg.effort = vec![0.0, 0.0];
+        let state = state_from_msg(&msg, &mut model).unwrap();
+        assert_eq!(state.position_rad.as_slice(), [0.01, -0.02]);
+        let cmd = command_msg(
+            &msg,
+            "x",
+            model.names().unwrap(),
+            &c.update_joints(&state).unwrap(),
+        );
+        assert_eq!(cmd.name, ["ankle", "hip"]);
+        assert_eq!(cmd.effort.len(), 2);
+        let k = c.gain_matrix().unwrap();
+        let want = -(k[(0, 0)] * 0.01 + k[(0, 1)] * -0.02);
+        assert!((cmd.effort[0] - want).abs() < 1e-12, "{law:?}");
+    }
+    // The leg's k and q have their N-joint shapes.
+    let cfg = ControllerConfig::resolve(&Cli {
+        law: Some(Law::Gains),
+        scenario: Some(ScenarioKind::Leg),
+        k: Some("1,2,3,4,5,6,7,8".into()),
+        ..Cli::default()
+    })
+    .unwrap();
+    assert_eq!(cfg.leg.unwrap().k[(1, 0)], 5.0);
+    let e = ControllerConfig::resolve(&Cli {
+        law: Some(Law::Gains),
+        scenario: Some(ScenarioKind::Leg),
+        k: Some("320,25".into()),
+        ..Cli::default()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("2 joints"), "{e}");
 }

@@ -83,10 +83,7 @@ struct Analysed {
 
 fn analyse(spec: &RunSpec, label: &str) -> Result<Analysed> {
     let run = run_in_process(spec)?;
-    let joint = match spec.scenario {
-        ScenarioConfig::Ankle(_) => "ankle",
-        ScenarioConfig::FallingBody(_) => "hip",
-    };
+    let joint = spec.scenario.kind().joint_names()[0];
     let trace = Trace::from_run(&run, label, joint);
     let (ov, _) = overlays(&trace);
     let dev = total_deviation(&ov);

@@ -28,8 +28,9 @@ use std::time::Instant;
 
 use control::law::{build, Controller, Law, LawParams, State};
 use control::model::Plant;
+use control::JointsCommand;
 use sim_core::{
-    Actuation, AnkleConfig, FallingBodyConfig, Scenario, ScenarioConfig, TickOutput,
+    Actuation, AnkleConfig, FallingBodyConfig, Scenario, ScenarioConfig, Sim, SimState,
     MAX_ABS_TORQUE_NM,
 };
 use sim_loop::{
@@ -226,6 +227,13 @@ pub fn plant_of(scenario: &ScenarioConfig) -> Result<Plant> {
 pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<f64> {
     Ok(match scenario {
         ScenarioConfig::Ankle(_) => 1.0,
+        ScenarioConfig::Leg(_) => {
+            return Err(LabError::input(
+                "the leg's impulse is a torque on one link, which enters both joints \
+                 (control::leg::Link::torque_to_joint_forces), not one factor"
+                    .to_string(),
+            ))
+        }
         ScenarioConfig::FallingBody(f) => {
             let b = match plant_of(scenario)? {
                 Plant::FallingBody { b } => b,
@@ -310,16 +318,16 @@ struct Laws<'a> {
     stop: Option<Stop>,
 }
 
-fn law_state(o: &TickOutput) -> State {
+fn law_state(o: &SimState) -> State {
     State {
         stamp_s: o.sim_time_s,
-        position_rad: o.theta_rad,
-        velocity_rad_s: o.omega_rad_s,
+        position_rad: o.position_rad[0],
+        velocity_rad_s: o.velocity_rad_s[0],
     }
 }
 
 impl TickIo for Laws<'_> {
-    fn on_switch(&mut self, event: &SwitchEvent, state: &TickOutput) {
+    fn on_switch(&mut self, event: &SwitchEvent, state: &SimState) {
         if let Some(next) = self.keys.iter().position(|k| *k == event.to) {
             self.laws[self.current].deactivate();
             self.current = next;
@@ -327,12 +335,12 @@ impl TickIo for Laws<'_> {
         }
     }
 
-    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+    fn publish_state(&mut self, _state: &SimState, _stamp_ns: i64) {}
 
     fn offer_commands(
         &mut self,
         supervisor: &mut Supervisor,
-        state: &TickOutput,
+        state: &SimState,
         stamp_ns: i64,
     ) -> Waited {
         let cmd = match self.laws[self.current].update(&law_state(state)) {
@@ -354,7 +362,7 @@ impl TickIo for Laws<'_> {
             self.stop = Some(Stop::Last(cmd.torque_nm().unwrap_or(0.0)));
             return Waited::Stopped;
         }
-        supervisor.offer(&self.keys[self.current], stamp_ns, actuation);
+        supervisor.offer(&self.keys[self.current], stamp_ns, JointsCommand::from(cmd));
         Waited::Got
     }
 }
@@ -395,6 +403,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
     let h = spec.period_s();
     let substeps = spec.scenario.common().substeps;
     let plant = scenario.plant();
+    let scenario = Sim::Single(scenario);
     let n = spec.ticks();
     let plan = plan_of(spec, h, plant);
     let mut laws = Vec::with_capacity(plan.len());
@@ -429,18 +438,18 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
         let mut sample = RunSample {
             tick: k,
             t_s: k as f64 * h,
-            theta_rad: st.theta_rad,
-            omega_rad_s: st.omega_rad_s,
+            theta_rad: st.position_rad[0],
+            omega_rad_s: st.velocity_rad_s[0],
             controller: due - 1,
             ..RunSample::default()
         };
-        if !(st.theta_rad.is_finite() && st.theta_rad.abs() <= spec.divergence_rad) {
+        if !(sample.theta_rad.is_finite() && sample.theta_rad.abs() <= spec.divergence_rad) {
             samples.push(sample);
             diverged = Some(Divergence {
                 tick: k,
                 reason: format!(
                     "|θ| = {:.3} rad exceeds {} rad",
-                    st.theta_rad.abs(),
+                    sample.theta_rad.abs(),
                     spec.divergence_rad
                 ),
             });
@@ -479,7 +488,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
             break;
         }
         let out = core.state();
-        sample.torque_nm = out.applied_torque_nm;
+        sample.torque_nm = out.applied_torque_nm[0];
         sample.impulse_nm = report.scheduled_impulse_nm;
         sample.contact = out.contact;
         sample.penetration_m = out.penetration_m;

@@ -75,14 +75,15 @@ pub mod topics {
     }
 }
 
-/// Joint names (the single entry of `JointState.name`).
+/// Joint names (the entries of `JointState.name`; which a scenario publishes:
+/// `ScenarioKind::joint_names`).
 pub mod joints {
-    /// The inverted-pendulum ankle scenario.
-    pub const ANKLE: &str = "ankle";
-    /// The hip scenario.
-    pub const HIP: &str = "hip";
+    /// The ankle: the inverted pendulum's joint, and the leg's lower hinge.
+    pub const ANKLE: &str = control::leg::JOINT_NAMES[0];
+    /// The hip: the falling body's joint, and the leg's upper hinge.
+    pub const HIP: &str = control::leg::JOINT_NAMES[1];
     /// All joint names the sim can publish.
-    pub const ALL: [&str; 2] = [ANKLE, HIP];
+    pub const ALL: [&str; 2] = control::leg::JOINT_NAMES;
 }
 
 /// Default node names.

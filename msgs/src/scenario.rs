@@ -1,5 +1,5 @@
 //! The scenario choice (`--scenario`, the `scenario` parameter) as a
-//! parameter-table [`Choice`], and the joint each scenario publishes. The enum
+//! parameter-table [`Choice`] (the joints each publishes: `ScenarioKind::joint_names`). The enum
 //! itself is `control::ScenarioKind`, the one definition shared with the
 //! laws, the scenarios and the lab tools.
 
@@ -9,15 +9,7 @@ pub use control::ScenarioKind;
 
 impl Choice for ScenarioKind {
     const ALL: &'static [Self] = &ScenarioKind::ALL;
-    const NAMES: &'static [&'static str] = &["ankle", "falling_body"];
-}
-
-/// The joint a scenario publishes (the sim's `joint_name`).
-pub fn joint_name(kind: ScenarioKind) -> &'static str {
-    match kind {
-        ScenarioKind::Ankle => crate::joints::ANKLE,
-        ScenarioKind::FallingBody => crate::joints::HIP,
-    }
+    const NAMES: &'static [&'static str] = &["ankle", "falling_body", "leg"];
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 use control::ScenarioKind;
 use serde::{Deserialize, Serialize};
 
+use crate::leg::LegConfig;
 use crate::SimError;
 
 /// Which ODE stepper advances the world.
@@ -223,8 +224,9 @@ impl Default for FallingBodyConfig {
     }
 }
 
-/// One of the paper's two scenarios. Serialised externally tagged:
-/// `{"ankle": {...}}` or `{"falling_body": {...}}` (YAML `ankle: {...}`).
+/// One scenario: the paper's two one-joint experiments or the two-link leg. Serialised
+/// externally tagged: `{"ankle": {...}}`, `{"falling_body": {...}}` or `{"leg": {...}}` (YAML
+/// `ankle: {...}`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ScenarioConfig {
@@ -232,6 +234,8 @@ pub enum ScenarioConfig {
     Ankle(AnkleConfig),
     /// Two bodies in free fall joined at the hip.
     FallingBody(FallingBodyConfig),
+    /// The two-link leg ([`crate::leg`]).
+    Leg(LegConfig),
 }
 
 impl Default for ScenarioConfig {
@@ -246,6 +250,7 @@ impl ScenarioConfig {
         match kind {
             ScenarioKind::Ankle => ScenarioConfig::Ankle(AnkleConfig::default()),
             ScenarioKind::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
+            ScenarioKind::Leg => ScenarioConfig::Leg(LegConfig::default()),
         }
     }
 
@@ -254,6 +259,7 @@ impl ScenarioConfig {
         match self {
             ScenarioConfig::Ankle(_) => ScenarioKind::Ankle,
             ScenarioConfig::FallingBody(_) => ScenarioKind::FallingBody,
+            ScenarioConfig::Leg(_) => ScenarioKind::Leg,
         }
     }
 
@@ -262,6 +268,7 @@ impl ScenarioConfig {
         match self {
             ScenarioConfig::Ankle(a) => &a.common,
             ScenarioConfig::FallingBody(f) => &f.common,
+            ScenarioConfig::Leg(l) => &l.common,
         }
     }
 
@@ -270,6 +277,7 @@ impl ScenarioConfig {
         match self {
             ScenarioConfig::Ankle(a) => &mut a.common,
             ScenarioConfig::FallingBody(f) => &mut f.common,
+            ScenarioConfig::Leg(l) => &mut l.common,
         }
     }
 
@@ -278,6 +286,7 @@ impl ScenarioConfig {
         match self {
             ScenarioConfig::Ankle(a) => validate_ankle(a, &mut V::new("ankle")),
             ScenarioConfig::FallingBody(f) => validate_falling(f, &mut V::new("falling_body")),
+            ScenarioConfig::Leg(l) => l.validate(),
         }
     }
 }

@@ -312,6 +312,18 @@ impl Leg {
     /// returns an error naming the field and leaves the world and the state untouched.
     pub fn tick(&mut self, input: &LegTickInput) -> Result<LegTickOutput, SimError> {
         check_leg_input(input)?;
+        let mut per_link = [[0.0; 3]; 2];
+        per_link[input.impulse_link as usize] = input.impulse_torque_nm;
+        self.tick_links(input.actuation, per_link)
+    }
+
+    /// [`Self::tick`] with an impulse torque (world frame, N·m) on each link, indexed as
+    /// [`Link::ALL`]; the caller validated the inputs.
+    pub(crate) fn tick_links(
+        &mut self,
+        actuation: [Actuation; 2],
+        impulse_nm: [[f64; 3]; 2],
+    ) -> Result<LegTickOutput, SimError> {
         let joints = self.joints();
         // Body 1 of each hinge: the body its motor feedback refers to.
         let driven = [self.lower, self.upper];
@@ -319,7 +331,7 @@ impl Leg {
         let mut motor = [false; 2];
         for i in 0..2 {
             // Motor parameters hold for the whole tick; FMax = 0 switches the motor off.
-            let (vel, fmax) = match input.actuation[i] {
+            let (vel, fmax) = match actuation[i] {
                 Actuation::Torque { torque_nm } => {
                     torque[i] = torque_nm;
                     (0.0, 0.0)
@@ -336,10 +348,6 @@ impl Leg {
             self.world
                 .hinge_set_param(joints[i], JointParam::FMax, fmax);
         }
-        let impulse_body = match input.impulse_link {
-            Link::Lower => self.lower,
-            Link::Upper => self.upper,
-        };
 
         let substeps = self.cfg.common.substeps;
         let mut angles = self.state.angles_rad;
@@ -355,9 +363,10 @@ impl Leg {
                     self.world.hinge_add_torque(joints[i], torque[i]);
                 }
             }
-            if input.impulse_torque_nm != [0.0; 3] {
-                self.world
-                    .body_add_torque(impulse_body, input.impulse_torque_nm);
+            for (body, t) in driven.into_iter().zip(impulse_nm) {
+                if t != [0.0; 3] {
+                    self.world.body_add_torque(body, t);
+                }
             }
             let anchors = joints.map(|j| self.world.hinge_anchor(j));
             let coms = driven.map(|b| self.world.body_position(b));

@@ -13,6 +13,9 @@
 //! [`leg`] holds [`Leg`], a two-joint scenario (a double inverted pendulum: `ankle` and `hip`)
 //! with the same tick sequence, built from the geometry that [`control::leg`] linearises.
 //!
+//! [`sim`] holds [`Sim`], either of them behind one N-joint tick ([`SimInput`] → [`SimState`]):
+//! what the sim loop and the nodes drive.
+//!
 //! Sign convention: θ = `atan2(dx, dz)` of the sphere centre relative to the anchor (ankle) or
 //! the hinge angle of the leg relative to the main body (falling body); θ is unwrapped
 //! (continuous across ±π). A positive torque about +y increases θ.
@@ -22,6 +25,7 @@
 pub mod config;
 pub mod leg;
 pub mod scenario;
+pub mod sim;
 
 pub use config::{
     AnkleConfig, AnkleJoint, CommonConfig, ContactConfig, FallingBodyConfig, ScenarioConfig,
@@ -34,6 +38,7 @@ pub use leg::{Leg, LegConfig, LegTickInput, LegTickOutput};
 pub use scenario::{
     Actuation, BodyPose, Scenario, TickInput, TickOutput, MAX_ABS_TORQUE_NM, MAX_ABS_VELOCITY_RAD_S,
 };
+pub use sim::{LinkTorques, Sim, SimInput, SimState, ALL_LINKS, MAX_LINKS};
 
 /// Errors of this crate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -305,6 +305,12 @@ impl Scenario {
                     ground: a.ground,
                 }
             }
+            ScenarioConfig::Leg(_) => {
+                return Err(SimError::InvalidConfig {
+                    field: "leg".into(),
+                    reason: "has two joints: build it as a `Sim` (or a `Leg`)".into(),
+                })
+            }
             ScenarioConfig::FallingBody(f) => {
                 world.set_gravity([0.0; 3]);
                 let body = world.create_body()?;
@@ -515,7 +521,7 @@ impl Scenario {
                 gravity_m_s2: a.gravity_m_s2,
             },
             (_, Model::FallingBody { b, .. }) => Plant::FallingBody { b },
-            (ScenarioConfig::FallingBody(_), Model::Ankle { .. }) => {
+            (ScenarioConfig::FallingBody(_) | ScenarioConfig::Leg(_), Model::Ankle { .. }) => {
                 unreachable!("model always matches config")
             }
         }

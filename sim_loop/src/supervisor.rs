@@ -6,7 +6,7 @@
 //! commands its [`crate::tick::TickIo`] offers (the node: those decoded from
 //! `/joint_command`).
 //!
-//! Rules (the ros2_control controller-manager discipline, adapted to one joint):
+//! Rules (the ros2_control controller-manager discipline, for any number of joints: a command commands them all):
 //! - Exactly one controller is *active*; only its command for the current tick
 //!   (header.stamp == the stamp of the state published in this tick) is applied.
 //!   Commands from other sources are counted as standby traffic. Two
@@ -26,7 +26,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use sim_core::Actuation;
+use control::{Joints, JointsCommand};
 
 mod gate;
 pub use gate::{SourceRecord, SwitchGate, MAX_SOURCES};
@@ -82,8 +82,8 @@ impl From<SwitchError> for String {
 pub enum Fallback {
     /// Zero torque: the safe default for a plant that rests on the ground.
     Zero,
-    /// Viscous damping `τ = −gain·θ̇`, which bleeds energy without trying to
-    /// hold any posture.
+    /// Viscous damping `τᵢ = −gain·q̇ᵢ` on each joint, which bleeds energy
+    /// without trying to hold any posture.
     Damp {
         /// The damping gain (N·m per rad/s).
         gain_nm_s_per_rad: f64,
@@ -91,14 +91,17 @@ pub enum Fallback {
 }
 
 impl Fallback {
-    /// The torque this fallback asks for at joint velocity `omega_rad_s`.
-    pub fn actuation(&self, omega_rad_s: f64) -> Actuation {
-        match *self {
-            Fallback::Zero => Actuation::Torque { torque_nm: 0.0 },
-            Fallback::Damp { gain_nm_s_per_rad } => Actuation::Torque {
-                torque_nm: -gain_nm_s_per_rad * omega_rad_s,
-            },
+    /// The joint torques this fallback asks for at joint velocities
+    /// `velocity_rad_s` (one per joint).
+    pub fn actuation(&self, velocity_rad_s: &Joints) -> JointsCommand {
+        let mut torque_nm = *velocity_rad_s;
+        for t in torque_nm.as_mut_slice() {
+            *t = match *self {
+                Fallback::Zero => 0.0,
+                Fallback::Damp { gain_nm_s_per_rad } => -gain_nm_s_per_rad * *t,
+            };
         }
+        JointsCommand::Torque { torque_nm }
     }
 
     /// Parse the `fallback` parameter (`zero` or `damp`) with the damping gain.
@@ -228,8 +231,8 @@ impl std::str::FromStr for Source {
 /// The outcome of one tick's arbitration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
-    /// What the scenario applies during the tick.
-    pub actuation: Actuation,
+    /// What the scenario applies during the tick (every joint).
+    pub actuation: JointsCommand,
     /// Where it came from.
     pub source: Source,
     /// The watchdog's state after this tick's decision.
@@ -266,10 +269,10 @@ pub struct Supervisor {
     local_sources: Vec<Arc<SourceRecord>>,
     active: String,
     expected_stamp_ns: i64,
-    this_tick: Option<Actuation>,
+    this_tick: Option<JointsCommand>,
     /// Set by `decide`: the tick's command is fixed, later ones are late.
     decided: bool,
-    last_active: Option<Actuation>,
+    last_active: Option<JointsCommand>,
     consecutive_stale: u32,
     state: WatchdogState,
     /// A switch the tick loop itself scheduled ([`Supervisor::switch_next_tick`]).
@@ -451,7 +454,7 @@ impl Supervisor {
 
     /// Offer a command that already passed validation (finite numbers, right
     /// joint, right lengths). `stamp_ns` is the stamp of the state it answers.
-    pub fn offer(&mut self, source: &str, stamp_ns: i64, actuation: Actuation) -> Offer {
+    pub fn offer(&mut self, source: &str, stamp_ns: i64, actuation: JointsCommand) -> Offer {
         if self.record_source(source).is_none() {
             return Offer::TooManySources;
         }
@@ -477,10 +480,12 @@ impl Supervisor {
     }
 
     /// End of the waiting window: decide what to apply in this tick.
-    pub fn decide(&mut self, omega_rad_s: f64) -> Decision {
+    /// `velocity_rad_s` are the joint rates of the state this tick answers
+    /// (the damping fallback's input).
+    pub fn decide(&mut self, velocity_rad_s: &Joints) -> Decision {
         self.decided = true;
         let before = self.state;
-        let fallback = self.cfg.fallback.actuation(omega_rad_s);
+        let fallback = self.cfg.fallback.actuation(velocity_rad_s);
         if self.active.is_empty() {
             self.state = WatchdogState::NoController;
             return Decision {

@@ -12,7 +12,8 @@
 //!    fallback);
 //! 5. **step** the scenario one control period with that actuation plus the
 //!    impulses of this tick: those scheduled for `round(T / h) == k` about the
-//!    joint axis and those [`TickIo::topic_impulse_nm`] brings from outside;
+//!    joint axis, on the default link (the top of the chain), and those
+//!    [`TickIo::topic_impulse_nm`] brings from outside, per link;
 //!    the result is state `k + 1`. A refused input (which validation upstream
 //!    makes unreachable) leaves nothing undone: the tick is stepped with zero
 //!    torque and no impulse instead, and reported;
@@ -22,7 +23,7 @@
 //! [`TickCore::tick`] allocates nothing (a switch event's names aside), so the
 //! node runs it at its full rate.
 
-use sim_core::{Actuation, Scenario, SimError, TickInput, TickOutput};
+use sim_core::{LinkTorques, Sim, SimError, SimInput, SimState, MAX_LINKS};
 
 use crate::schedule::{self, ScheduledImpulse};
 use crate::supervisor::{Decision, Supervisor, SwitchEvent};
@@ -65,11 +66,11 @@ pub enum Waited {
 pub trait TickIo {
     /// A switch made at this tick's boundary, before the state is published
     /// (the node announces `/active_controller` here).
-    fn on_switch(&mut self, _event: &SwitchEvent, _state: &TickOutput) {}
+    fn on_switch(&mut self, _event: &SwitchEvent, _state: &SimState) {}
 
     /// Publish `state` with its stamp `stamp_ns` (the node: `/joint_states`
     /// and `/clock`).
-    fn publish_state(&mut self, state: &TickOutput, stamp_ns: i64);
+    fn publish_state(&mut self, state: &SimState, stamp_ns: i64);
 
     /// Offer commands to `supervisor` ([`Supervisor::offer`]) until it has the
     /// active controller's command for `stamp_ns`
@@ -79,14 +80,15 @@ pub trait TickIo {
     fn offer_commands(
         &mut self,
         supervisor: &mut Supervisor,
-        state: &TickOutput,
+        state: &SimState,
         stamp_ns: i64,
     ) -> Waited;
 
-    /// World-frame torque (N·m) of impulses from outside the schedule to add
-    /// during this tick (the node: validated `/impulse` messages).
-    fn topic_impulse_nm(&mut self, _state: &TickOutput, _stamp_ns: i64) -> [f64; 3] {
-        [0.0; 3]
+    /// World-frame torque (N·m) per link ([`Sim::link_names`]) of impulses
+    /// from outside the schedule to add during this tick (the node: validated
+    /// `/impulse` messages).
+    fn topic_impulse_nm(&mut self, _state: &SimState, _stamp_ns: i64) -> LinkTorques {
+        [[0.0; 3]; MAX_LINKS]
     }
 
     /// After the step, with the tick decided: a chance to offer what arrived
@@ -95,7 +97,7 @@ pub trait TickIo {
 }
 
 /// The scenario refused the tick's input; the tick was stepped with zero
-/// torque and no impulse instead.
+/// torque on every joint and no impulse instead.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Refusal {
     /// Why the input was refused.
@@ -128,22 +130,18 @@ pub struct TickReport {
 /// schedule and the last state (the one the next tick publishes).
 #[derive(Debug)]
 pub struct TickCore {
-    scenario: Scenario,
+    scenario: Sim,
     supervisor: Supervisor,
     schedule: Vec<ScheduledImpulse>,
     period_s: f64,
-    last_state: TickOutput,
+    last_state: SimState,
 }
 
 impl TickCore {
     /// A loop at the scenario's current state; `schedule` in any order.
-    pub fn new(
-        scenario: Scenario,
-        supervisor: Supervisor,
-        mut schedule: Vec<ScheduledImpulse>,
-    ) -> Self {
+    pub fn new(scenario: Sim, supervisor: Supervisor, mut schedule: Vec<ScheduledImpulse>) -> Self {
         schedule::sort(&mut schedule);
-        let period_s = scenario.config().common().control_period_s;
+        let period_s = scenario.period_s();
         let last_state = scenario.state();
         Self {
             scenario,
@@ -155,12 +153,12 @@ impl TickCore {
     }
 
     /// The state the next tick publishes.
-    pub fn state(&self) -> &TickOutput {
+    pub fn state(&self) -> &SimState {
         &self.last_state
     }
 
-    /// The scenario (for its plant, joint axis, poses).
-    pub fn scenario(&self) -> &Scenario {
+    /// The scenario (for its joints, links, poses).
+    pub fn scenario(&self) -> &Sim {
         &self.scenario
     }
 
@@ -215,26 +213,27 @@ impl TickCore {
         if waited == Waited::Stopped {
             return report;
         }
-        let decision = self.supervisor.decide(self.last_state.omega_rad_s);
+        let decision = self.supervisor.decide(&self.last_state.velocity_rad_s);
         let mut impulse = io.topic_impulse_nm(&self.last_state, stamp_ns);
         let scheduled = schedule::torque_at_tick(&self.schedule, tick, self.period_s);
         if scheduled != 0.0 {
-            let axis = self.scenario.joint_axis_world();
-            for (total, a) in impulse.iter_mut().zip(axis) {
+            let axis = self.scenario.impulse_axis_world();
+            let top = &mut impulse[self.scenario.default_link()];
+            for (total, a) in top.iter_mut().zip(axis) {
                 *total += scheduled * a;
             }
         }
         report.decision = Some(decision);
         report.scheduled_impulse_nm = scheduled;
-        report.refused = self.step(&TickInput {
-            actuation: decision.actuation,
+        report.refused = self.step(&SimInput {
+            command: decision.actuation,
             impulse_torque_nm: impulse,
         });
         io.after_step(&mut self.supervisor);
         report
     }
 
-    fn step(&mut self, input: &TickInput) -> Option<Refusal> {
+    fn step(&mut self, input: &SimInput) -> Option<Refusal> {
         let error = match self.scenario.tick(input) {
             Ok(out) => {
                 self.last_state = out;
@@ -242,10 +241,7 @@ impl TickCore {
             }
             Err(e) => e,
         };
-        let safe = TickInput {
-            actuation: Actuation::Torque { torque_nm: 0.0 },
-            impulse_torque_nm: [0.0; 3],
-        };
+        let safe = SimInput::zero_torque(self.scenario.joints());
         let zero_torque_error = match self.scenario.tick(&safe) {
             Ok(out) => {
                 self.last_state = out;
@@ -266,8 +262,16 @@ mod tests {
 
     use sim_core::{AnkleConfig, ScenarioConfig};
 
+    use control::{Joints, JointsCommand};
+
     use super::*;
     use crate::supervisor::{Source, SwitchGate, WatchdogConfig, WatchdogState};
+
+    fn torque(torque_nm: f64) -> JointsCommand {
+        JointsCommand::Torque {
+            torque_nm: Joints::one(torque_nm),
+        }
+    }
 
     /// Each source answers with its own constant torque, so the applied one
     /// names its commander.
@@ -291,28 +295,24 @@ mod tests {
     }
 
     impl TickIo for Script {
-        fn on_switch(&mut self, ev: &SwitchEvent, state: &TickOutput) {
+        fn on_switch(&mut self, ev: &SwitchEvent, state: &SimState) {
             self.trace
                 .push(format!("switch {}->{} at {}", ev.from, ev.to, state.tick));
         }
-        fn publish_state(&mut self, state: &TickOutput, stamp_ns: i64) {
+        fn publish_state(&mut self, state: &SimState, stamp_ns: i64) {
             self.trace
                 .push(format!("publish {} {stamp_ns}", state.tick));
         }
-        fn offer_commands(&mut self, sup: &mut Supervisor, _s: &TickOutput, stamp: i64) -> Waited {
+        fn offer_commands(&mut self, sup: &mut Supervisor, _s: &SimState, stamp: i64) -> Waited {
             if self.stop {
                 return Waited::Stopped;
             }
             for src in &self.wrong_stamp {
-                let a = Actuation::Torque {
-                    torque_nm: torque_of(src),
-                };
+                let a = torque(torque_of(src));
                 sup.offer(src, stamp - 1, a);
             }
             for src in &self.alive {
-                let a = Actuation::Torque {
-                    torque_nm: torque_of(src),
-                };
+                let a = torque(torque_of(src));
                 sup.offer(src, stamp, a);
             }
             if sup.has_command() {
@@ -329,7 +329,7 @@ mod tests {
             ..AnkleConfig::default()
         };
         a.common.initial_angle_rad = 0.01;
-        let scenario = Scenario::new(&ScenarioConfig::Ankle(a)).unwrap();
+        let scenario = Sim::new(&ScenarioConfig::Ankle(a)).unwrap();
         let gate = SwitchGate::new(30);
         let cfg = WatchdogConfig {
             failover: failover.map(str::to_owned),
@@ -342,8 +342,8 @@ mod tests {
 
     fn applied(r: &TickReport) -> f64 {
         match r.decision.expect("decided").actuation {
-            Actuation::Torque { torque_nm } => torque_nm,
-            Actuation::Motor { .. } => panic!("torque expected"),
+            JointsCommand::Torque { torque_nm } => torque_nm[0],
+            JointsCommand::Motor { .. } => panic!("torque expected"),
         }
     }
 
@@ -455,7 +455,7 @@ mod tests {
             ..AnkleConfig::default()
         };
         a.common.initial_angle_rad = 0.0;
-        let scenario = Scenario::new(&ScenarioConfig::Ankle(a)).unwrap();
+        let scenario = Sim::new(&ScenarioConfig::Ankle(a)).unwrap();
         let sup = Supervisor::new(WatchdogConfig::default(), SwitchGate::new(30), "");
         let schedule = crate::schedule::parse_impulses("0.1:2").unwrap();
         let mut c = TickCore::new(scenario, sup, schedule);
@@ -465,10 +465,10 @@ mod tests {
             let r = c.tick(&mut io);
             assert_eq!(r.scheduled_impulse_nm, if k == 3 { 2.0 } else { 0.0 });
             if k <= 3 {
-                assert_eq!(before.omega_rad_s, 0.0, "tick {k}");
+                assert_eq!(before.velocity_rad_s[0], 0.0, "tick {k}");
             }
         }
-        assert!(c.state().omega_rad_s > 0.0);
+        assert!(c.state().velocity_rad_s[0] > 0.0);
     }
 
     #[test]
@@ -488,9 +488,9 @@ mod tests {
     fn a_refused_input_steps_with_zero_torque_instead() {
         struct Huge;
         impl TickIo for Huge {
-            fn publish_state(&mut self, _: &TickOutput, _: i64) {}
-            fn offer_commands(&mut self, sup: &mut Supervisor, _: &TickOutput, s: i64) -> Waited {
-                sup.offer("a", s, Actuation::Torque { torque_nm: 1e300 });
+            fn publish_state(&mut self, _: &SimState, _: i64) {}
+            fn offer_commands(&mut self, sup: &mut Supervisor, _: &SimState, s: i64) -> Waited {
+                sup.offer("a", s, torque(1e300));
                 Waited::Got
             }
         }
@@ -499,7 +499,7 @@ mod tests {
         let refusal = r.refused.expect("refused");
         assert!(refusal.zero_torque_error.is_none());
         assert_eq!(c.state().tick, 1, "stepped anyway");
-        assert_eq!(c.state().applied_torque_nm, 0.0);
+        assert_eq!(c.state().applied_torque_nm[0], 0.0);
     }
 
     #[test]
@@ -520,7 +520,7 @@ mod tests {
                     }
                     c.tick(&mut io);
                     let s = c.state();
-                    (s.theta_rad.to_bits(), s.omega_rad_s.to_bits())
+                    (s.position_rad[0].to_bits(), s.velocity_rad_s[0].to_bits())
                 })
                 .collect::<Vec<_>>()
         };

@@ -6,7 +6,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::Arc;
 
-use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickOutput};
+use control::{Joints, JointsCommand};
+use sim_core::{AnkleConfig, LegConfig, LinkTorques, ScenarioConfig, Sim, SimState};
 use sim_loop::{Supervisor, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig};
 
 thread_local! {
@@ -43,20 +44,34 @@ struct Pd {
 }
 
 impl TickIo for Pd {
-    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+    fn publish_state(&mut self, _state: &SimState, _stamp_ns: i64) {}
 
-    fn offer_commands(&mut self, sup: &mut Supervisor, s: &TickOutput, stamp: i64) -> Waited {
-        let torque_nm = -(30.0 * s.theta_rad + 10.0 * s.omega_rad_s);
-        sup.offer("pd", stamp, Actuation::Torque { torque_nm });
+    fn offer_commands(&mut self, sup: &mut Supervisor, s: &SimState, stamp: i64) -> Waited {
+        // u = −K·x with a stabilising K: [30, 10] for one joint, the leg's
+        // documented gains for two.
+        let n = s.position_rad.len();
+        let mut torque_nm = Joints::filled(n, 0.0).unwrap();
+        for i in 0..n {
+            let k: &[f64] = if n == 1 {
+                &[30.0, 10.0]
+            } else {
+                &control::leg::DEFAULT_GAINS_K[i]
+            };
+            for j in 0..n {
+                torque_nm[i] -= k[j] * s.position_rad[j] + k[n + j] * s.velocity_rad_s[j];
+            }
+        }
+        sup.offer("pd", stamp, JointsCommand::Torque { torque_nm });
         if !self.k.is_multiple_of(3) {
-            sup.offer("standby", stamp, Actuation::Torque { torque_nm: 0.0 });
+            let zero = Joints::filled(s.position_rad.len(), 0.0).unwrap();
+            sup.offer("standby", stamp, JointsCommand::Torque { torque_nm: zero });
         }
         self.k += 1;
         Waited::Got
     }
 
-    fn topic_impulse_nm(&mut self, _state: &TickOutput, _stamp_ns: i64) -> [f64; 3] {
-        [0.0, 0.01, 0.0]
+    fn topic_impulse_nm(&mut self, _state: &SimState, _stamp_ns: i64) -> LinkTorques {
+        [[0.0, 0.01, 0.0], [0.0; 3]]
     }
 }
 
@@ -64,7 +79,20 @@ impl TickIo for Pd {
 fn a_tick_does_not_allocate() {
     let mut a = AnkleConfig::default();
     a.common.initial_angle_rad = 0.05;
-    let scenario = Scenario::new(&ScenarioConfig::Ankle(a)).unwrap();
+    ticks_do_not_allocate(ScenarioConfig::Ankle(a));
+}
+
+#[test]
+fn a_leg_tick_does_not_allocate() {
+    let leg = LegConfig {
+        initial_angles_rad: [0.02, -0.01],
+        ..LegConfig::default()
+    };
+    ticks_do_not_allocate(ScenarioConfig::Leg(leg));
+}
+
+fn ticks_do_not_allocate(cfg: ScenarioConfig) {
+    let scenario = Sim::new(&cfg).unwrap();
     let gate = SwitchGate::new(30);
     let sup = Supervisor::new(WatchdogConfig::default(), Arc::clone(&gate), "pd");
     let schedule = sim_loop::parse_impulses("0.5:1, 1:-1, 2:0.5").unwrap();
@@ -78,7 +106,7 @@ fn a_tick_does_not_allocate() {
     let mut scheduled = 0.0;
     for _ in 0..300 {
         let r = core.tick(&mut io);
-        assert!(r.decision.is_some() && r.refused.is_none());
+        assert!(r.decision.is_some() && r.refused.is_none(), "{r:?}");
         scheduled += r.scheduled_impulse_nm;
     }
     let allocations = ALLOCS.with(Cell::get) - before;

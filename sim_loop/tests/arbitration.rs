@@ -5,17 +5,18 @@
 
 use std::sync::Arc;
 
-use control::law::{build, Command, Controller, Law, LawParams, State};
-use sim_core::{Actuation, AnkleConfig, Scenario, ScenarioConfig, TickOutput};
+use control::law::{build, Controller, Law, LawParams};
+use control::{Joints, JointsCommand};
+use sim_core::{AnkleConfig, ScenarioConfig, Sim, SimState};
 use sim_loop::{
     ScheduledImpulse, Source, Supervisor, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig,
     WatchdogState,
 };
 
-fn torque(c: Command) -> f64 {
+fn torque(c: JointsCommand) -> f64 {
     match c {
-        Command::Torque { torque_nm } => torque_nm,
-        Command::Motor { .. } => panic!("torque law expected"),
+        JointsCommand::Torque { torque_nm } => torque_nm[0],
+        JointsCommand::Motor { .. } => panic!("torque law expected"),
     }
 }
 
@@ -31,21 +32,20 @@ struct Controllers {
 }
 
 impl TickIo for Controllers {
-    fn publish_state(&mut self, _state: &TickOutput, _stamp_ns: i64) {}
+    fn publish_state(&mut self, _state: &SimState, _stamp_ns: i64) {}
 
-    fn offer_commands(&mut self, sup: &mut Supervisor, o: &TickOutput, stamp_ns: i64) -> Waited {
-        let s = State {
-            stamp_s: o.sim_time_s,
-            position_rad: o.theta_rad,
-            velocity_rad_s: o.omega_rad_s,
-        };
-        let lqr = self.lqr_alive.then(|| torque(self.lqr.update(&s).unwrap()));
+    fn offer_commands(&mut self, sup: &mut Supervisor, o: &SimState, stamp_ns: i64) -> Waited {
+        let s = o.joints_state();
+        let lqr = self
+            .lqr_alive
+            .then(|| torque(self.lqr.update_joints(&s).unwrap()));
         let gains = self
             .gains_alive
-            .then(|| torque(self.gains.update(&s).unwrap()));
+            .then(|| torque(self.gains.update_joints(&s).unwrap()));
         for (name, t) in [("lqr", lqr), ("gains", gains)] {
             if let Some(torque_nm) = t {
-                sup.offer(name, stamp_ns, Actuation::Torque { torque_nm });
+                let torque_nm = Joints::one(torque_nm);
+                sup.offer(name, stamp_ns, JointsCommand::Torque { torque_nm });
             }
         }
         self.said = (lqr, gains);
@@ -77,7 +77,7 @@ impl Rig {
     fn new(failover: Option<&str>, impulses: &[(u64, f64)]) -> Self {
         let cfg = ScenarioConfig::Ankle(AnkleConfig::default());
         let h = cfg.common().control_period_s;
-        let scenario = Scenario::new(&cfg).unwrap();
+        let scenario = Sim::new(&cfg).unwrap();
         let gate = SwitchGate::new(60);
         let wd = WatchdogConfig {
             failover: failover.map(str::to_owned),
@@ -113,9 +113,7 @@ impl Rig {
         let r = self.core.tick(&mut self.io);
         assert!(r.refused.is_none());
         let d = r.decision.expect("decided");
-        let Actuation::Torque { torque_nm: applied } = d.actuation else {
-            panic!("torque expected")
-        };
+        let applied = torque(d.actuation);
         Tick {
             applied,
             source: d.source,
@@ -126,7 +124,7 @@ impl Rig {
     }
 
     fn theta_rad(&self) -> f64 {
-        self.core.state().theta_rad
+        self.core.state().position_rad[0]
     }
 }
 
@@ -210,8 +208,8 @@ fn same_inputs_same_bits() {
                 let s = rig.core.state();
                 (
                     t.applied.to_bits(),
-                    s.theta_rad.to_bits(),
-                    s.omega_rad_s.to_bits(),
+                    s.position_rad[0].to_bits(),
+                    s.velocity_rad_s[0].to_bits(),
                 )
             })
             .collect::<Vec<_>>()

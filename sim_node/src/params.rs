@@ -138,7 +138,7 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         "consecutive stale ticks before the active controller counts as lost",
         Rule::IntRange { min: 1, max: 1_000_000 }, Runtime, true, Apply::Watchdog),
     spec("scenario", Str, Default::Str("ankle"), "",
-        "which experiment: the ankle (inverted pendulum) or the falling body",
+        "which experiment: the ankle (inverted pendulum), the falling body or the two-link leg",
         Rule::OneOf(ScenarioKind::NAMES), ReadOnly, true, StartUp),
     spec("mode", Str, Default::Str("realtime"), "",
         "loop mode: a fixed wall-clock grid, or each tick waits for the active command",
@@ -155,15 +155,25 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
     spec("lockstep_timeout_ms", Double, Default::Double(500.0), "ms",
         "lockstep: how long to wait for the active command before the watchdog acts",
         positive(NO_MAX), ReadOnly, true, StartUp),
-    spec("joint_name", Str, Default::Derived("from the scenario: ankle -> 'ankle', falling_body -> 'hip'"), "",
-        "the joint in /joint_states; in a params file it must match the scenario",
-        Rule::Name { empty_ok: false }, ReadOnly, true, StartUp),
+    spec("joint_name", Str, Default::Derived("from the scenario: ankle -> 'ankle', falling_body -> 'hip', leg -> 'ankle,hip'"), "",
+        "the joints in /joint_states, comma-separated in state order; in a params file it must match the scenario",
+        Rule::Text, ReadOnly, true, StartUp),
     spec("mass_kg", Double, Default::Derived("the ankle scenario's default"), "kg",
         "ankle: sphere mass", positive(NO_MAX), ReadOnly, true, StartUp),
     spec("length_m", Double, Default::Derived("the ankle scenario's default"), "m",
         "ankle: joint-to-sphere-centre distance", positive(NO_MAX), ReadOnly, true, StartUp),
-    spec("gravity", Double, Default::Derived("the ankle scenario's default"), "m/s^2",
-        "ankle: gravity", Rule::Any, ReadOnly, true, StartUp),
+    spec("gravity", Double, Default::Derived("the scenario's default (9.81)"), "m/s^2",
+        "ankle, leg: gravity", Rule::Any, ReadOnly, true, StartUp),
+    spec("lower_length_m", Double, Default::Double(0.5), "m",
+        "leg: length of the lower link (ankle to hip)", positive(1e3), ReadOnly, true, StartUp),
+    spec("lower_mass_kg", Double, Default::Double(4.0), "kg",
+        "leg: mass of the lower link (uniform box)", positive(1e6), ReadOnly, true, StartUp),
+    spec("upper_length_m", Double, Default::Double(0.5), "m",
+        "leg: length of the upper link (hip to top)", positive(1e3), ReadOnly, true, StartUp),
+    spec("upper_mass_kg", Double, Default::Double(8.0), "kg",
+        "leg: mass of the upper link (uniform box)", positive(1e6), ReadOnly, true, StartUp),
+    spec("link_width_m", Double, Default::Double(0.05), "m",
+        "leg: side of both links' square cross-section", positive(1e3), ReadOnly, true, StartUp),
     spec("erp", Double, Default::Derived("the scenario's default"), "",
         "ODE world error reduction parameter", non_negative(1.0), ReadOnly, true, StartUp),
     spec("cfm", Double, Default::Derived("the scenario's default"), "",
@@ -208,18 +218,31 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         "ankle joint: hinge (about +y) or ball (as in the paper)",
         Rule::OneOf(JointKind::NAMES), ReadOnly, false, StartUp),
     spec("initial_angle_rad", Double, Default::Derived("the scenario's default"), "rad",
-        "initial joint angle", Rule::Any, ReadOnly, false, StartUp),
+        "initial joint angle (leg: the ankle's)", Rule::Any, ReadOnly, false, StartUp),
     spec("initial_rate_rad_s", Double, Default::Derived("the scenario's default"), "rad/s",
-        "initial joint rate", Rule::Any, ReadOnly, false, StartUp),
-    spec("ground", Bool, Default::Derived("the ankle scenario's default"), "",
-        "ankle: a ground plane with contacts", Rule::Any, ReadOnly, false, StartUp),
+        "initial joint rate (leg: the ankle's)", Rule::Any, ReadOnly, false, StartUp),
+    spec("initial_hip_angle_rad", Double, Default::Double(0.0), "rad",
+        "leg: initial hip angle (relative to the lower link)", Rule::Any, ReadOnly, false, StartUp),
+    spec("initial_hip_rate_rad_s", Double, Default::Double(0.0), "rad/s",
+        "leg: initial hip rate", Rule::Any, ReadOnly, false, StartUp),
+    spec("ground", Bool, Default::Derived("the scenario's default (on)"), "",
+        "ankle, leg: a ground plane with contacts", Rule::Any, ReadOnly, false, StartUp),
 ]);
 
-/// The parameters that apply to one scenario only.
-pub fn scenario_only(name: &str) -> Option<ScenarioKind> {
+/// The scenarios a parameter applies to, if not all.
+pub fn scenario_only(name: &str) -> Option<&'static [ScenarioKind]> {
+    use ScenarioKind::{Ankle, FallingBody, Leg};
     match name {
-        "mass_kg" | "length_m" | "gravity" | "joint" | "ground" => Some(ScenarioKind::Ankle),
-        "plant_b" => Some(ScenarioKind::FallingBody),
+        "mass_kg" | "length_m" | "joint" => Some(&[Ankle]),
+        "gravity" | "ground" => Some(&[Ankle, Leg]),
+        "plant_b" => Some(&[FallingBody]),
+        "lower_length_m"
+        | "lower_mass_kg"
+        | "upper_length_m"
+        | "upper_mass_kg"
+        | "link_width_m"
+        | "initial_hip_angle_rad"
+        | "initial_hip_rate_rad_s" => Some(&[Leg]),
         _ => None,
     }
 }

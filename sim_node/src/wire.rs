@@ -12,8 +12,8 @@ mod decode;
 
 pub use decode::{DecodeLimits, JointStateSeed, Overflow, OverflowCell, WrenchStampedSeed};
 
+use control::{Joints, JointsCommand, MAX_JOINTS};
 use msgs::{JointState, WrenchStamped};
-use sim_core::Actuation;
 
 use crate::stats::Reject;
 
@@ -22,8 +22,9 @@ use crate::stats::Reject;
 pub const MAX_SOURCE_LEN: usize = 128;
 
 /// What one `/joint_command` or `/impulse` sample may hold before it is
-/// refused undecoded: a one-joint command needs one element per sequence
-/// and a frame_id of a controller name plus a sim instance.
+/// refused undecoded: a command needs one element per joint (at most
+/// `MAX_JOINTS`) per sequence and a frame_id of a controller name plus a sim
+/// instance.
 pub const DECODE_LIMITS: DecodeLimits = DecodeLimits {
     max_elements: 64,
     max_string_bytes: 256,
@@ -59,8 +60,9 @@ pub struct ValidCommand<'a> {
     pub source: &'a str,
     /// header.stamp in ns: the stamp of the state it answers.
     pub stamp_ns: i64,
-    /// What the command asks the joint to do.
-    pub actuation: Actuation,
+    /// What the command asks the joints to do, in the sim's joint order
+    /// (whatever the order of the message's names).
+    pub actuation: JointsCommand,
 }
 
 /// Limits applied to incoming commands.
@@ -82,14 +84,16 @@ fn finite_in(v: f64, max: f64) -> Result<f64, Reject> {
     }
 }
 
-/// Check a `/joint_command` message against the contract:
-/// `name = [joint]`, `position = []`, and either `effort = [τ]` with
-/// `velocity = []` (torque) or `velocity = [v]`, `effort = [max τ ≥ 0]` (motor);
-/// answering `origin`'s state: naming its instance, or naming none while
-/// `origin` knows of no other sim.
+/// Check a `/joint_command` message against the contract: `name` = each of
+/// the sim's `joints` once, in any order (`bad_length` for a missing or extra
+/// entry, `wrong_joint` for an unknown or repeated name), `position = []`,
+/// and per named joint either `effort = [τ…]` with `velocity = []` (torque)
+/// or `velocity = [v…]`, `effort = [max τ ≥ 0 …]` (motor); answering
+/// `origin`'s state: naming its instance, or naming none while `origin`
+/// knows of no other sim. The values are matched to the joints by name.
 pub fn validate_command<'a>(
     msg: &'a JointState,
-    joint: &str,
+    joints: &[&str],
     limits: Limits,
     origin: Origin<'_>,
 ) -> Result<ValidCommand<'a>, Reject> {
@@ -108,27 +112,41 @@ pub fn validate_command<'a>(
     if !msg.header.stamp.is_valid() {
         return Err(Reject::WrongStamp);
     }
-    if msg.name.len() != 1 || !msg.position.is_empty() {
+    let n = joints.len();
+    if n == 0 || n > MAX_JOINTS || msg.name.len() != n || !msg.position.is_empty() {
         return Err(Reject::BadLength);
     }
-    if msg.name[0] != joint {
-        return Err(Reject::WrongJoint);
+    // slot[k]: the sim's index of the message's k-th name.
+    let mut slot = [0usize; MAX_JOINTS];
+    let mut seen = [false; MAX_JOINTS];
+    for (k, name) in msg.name.iter().enumerate() {
+        match joints.iter().position(|j| j == name) {
+            Some(i) if !seen[i] => {
+                seen[i] = true;
+                slot[k] = i;
+            }
+            _ => return Err(Reject::WrongJoint),
+        }
     }
-    let actuation = match (msg.velocity.len(), msg.effort.len()) {
-        (0, 1) => Actuation::Torque {
-            torque_nm: finite_in(msg.effort[0], limits.max_torque_nm)?,
-        },
-        (1, 1) => {
-            let velocity_rad_s = finite_in(msg.velocity[0], limits.max_velocity_rad_s)?;
-            let max_torque_nm = finite_in(msg.effort[0], limits.max_torque_nm)?;
-            if max_torque_nm < 0.0 {
+    let ordered = |values: &[f64], max: f64, non_negative: bool| -> Result<Joints, Reject> {
+        let mut out = Joints::filled(n, 0.0).map_err(|_| Reject::BadLength)?;
+        for (k, v) in values.iter().enumerate() {
+            let v = finite_in(*v, max)?;
+            if non_negative && v < 0.0 {
                 return Err(Reject::OutOfRange);
             }
-            Actuation::Motor {
-                velocity_rad_s,
-                max_torque_nm,
-            }
+            out[slot[k]] = v;
         }
+        Ok(out)
+    };
+    let actuation = match (msg.velocity.len(), msg.effort.len()) {
+        (0, e) if e == n => JointsCommand::Torque {
+            torque_nm: ordered(&msg.effort, limits.max_torque_nm, false)?,
+        },
+        (v, e) if v == n && e == n => JointsCommand::Motor {
+            velocity_rad_s: ordered(&msg.velocity, limits.max_velocity_rad_s, false)?,
+            max_torque_nm: ordered(&msg.effort, limits.max_torque_nm, true)?,
+        },
         _ => return Err(Reject::BadLength),
     };
     Ok(ValidCommand {
@@ -138,18 +156,25 @@ pub fn validate_command<'a>(
     })
 }
 
+/// The `header.frame_id` values of an impulse that mean "the default link"
+/// (the top of the chain): none, or the world frame the torque is given in.
+pub const DEFAULT_LINK_FRAMES: [&str; 2] = ["", "world"];
+
 /// Check an `/impulse` message: finite torque within the limit, zero force
 /// (a force would need a point of application the contract does not carry),
 /// a plausible stamp: zero ("now"), within ±1 s of sim time, or within
 /// ±1 s of the wall clock (a publisher stamping with `get_clock().now()`
 /// without sim time), and a frame_id bounded as a command's is, without
-/// control characters. Returns the world-frame torque vector, N·m.
+/// control characters, naming one of `links` (the body pushed) or one of
+/// [`DEFAULT_LINK_FRAMES`] (the last of `links`). Returns the world-frame
+/// torque vector, N·m, and the index of the link in `links`.
 pub fn validate_impulse(
     msg: &WrenchStamped,
     sim_time_ns: i64,
     wall_time_ns: i64,
     max_torque_nm: f64,
-) -> Result<[f64; 3], Reject> {
+    links: &[&str],
+) -> Result<([f64; 3], usize), Reject> {
     let frame = &msg.header.frame_id;
     if frame.len() > DECODE_LIMITS.max_string_bytes || frame.chars().any(char::is_control) {
         return Err(Reject::BadFrameId);
@@ -177,7 +202,12 @@ pub fn validate_impulse(
     if stamp != 0 && !near(sim_time_ns) && !near(wall_time_ns) {
         return Err(Reject::WrongStamp);
     }
-    Ok(torque)
+    let link = if DEFAULT_LINK_FRAMES.contains(&frame.as_str()) {
+        links.len().checked_sub(1)
+    } else {
+        links.iter().position(|l| l == frame)
+    };
+    Ok((torque, link.ok_or(Reject::BadFrameId)?))
 }
 
 #[cfg(test)]
@@ -189,6 +219,8 @@ mod tests {
         max_torque_nm: 100.0,
         max_velocity_rad_s: 50.0,
     };
+    const ONE_LINK: &[&str] = &["sphere"];
+    const LEG: &[&str] = &["ankle", "hip"];
     const ALONE: Origin = Origin {
         instance: "sim#0123abcd",
         other_sims: false,
@@ -207,16 +239,23 @@ mod tests {
     #[test]
     fn accepts_torque_and_motor_commands() {
         let m = cmd("lqr", &["ankle"], &[], &[2.5]);
-        let c = validate_command(&m, "ankle", LIM, ALONE).unwrap();
+        let c = validate_command(&m, &["ankle"], LIM, ALONE).unwrap();
         assert_eq!(c.source, "lqr");
         assert_eq!(c.stamp_ns, 1_000_000_005);
-        assert_eq!(c.actuation, Actuation::Torque { torque_nm: 2.5 });
+        assert_eq!(
+            c.actuation,
+            JointsCommand::Torque {
+                torque_nm: Joints::one(2.5)
+            }
+        );
         let m = cmd("servo", &["ankle"], &[0.3], &[10.0]);
         assert_eq!(
-            validate_command(&m, "ankle", LIM, ALONE).unwrap().actuation,
-            Actuation::Motor {
-                velocity_rad_s: 0.3,
-                max_torque_nm: 10.0
+            validate_command(&m, &["ankle"], LIM, ALONE)
+                .unwrap()
+                .actuation,
+            JointsCommand::Motor {
+                velocity_rad_s: Joints::one(0.3),
+                max_torque_nm: Joints::one(10.0)
             }
         );
     }
@@ -249,7 +288,7 @@ mod tests {
         ];
         for (m, want) in cases {
             assert_eq!(
-                validate_command(&m, "ankle", LIM, ALONE),
+                validate_command(&m, &["ankle"], LIM, ALONE),
                 Err(want),
                 "{m:?}"
             );
@@ -257,13 +296,13 @@ mod tests {
         let mut m = cmd("c", &["ankle"], &[], &[1.0]);
         m.position = vec![0.0];
         assert_eq!(
-            validate_command(&m, "ankle", LIM, ALONE),
+            validate_command(&m, &["ankle"], LIM, ALONE),
             Err(Reject::BadLength)
         );
         m.position.clear();
         m.header.stamp.nanosec = 2_000_000_000;
         assert_eq!(
-            validate_command(&m, "ankle", LIM, ALONE),
+            validate_command(&m, &["ankle"], LIM, ALONE),
             Err(Reject::WrongStamp)
         );
     }
@@ -277,26 +316,28 @@ mod tests {
         let m = cmd("lqr@sim#0123abcd", &["ankle"], &[], &[2.5]);
         for origin in [ALONE, shared] {
             assert_eq!(
-                validate_command(&m, "ankle", LIM, origin).unwrap().source,
+                validate_command(&m, &["ankle"], LIM, origin)
+                    .unwrap()
+                    .source,
                 "lqr"
             );
         }
         let m = cmd("lqr@sim#ffffffff", &["ankle"], &[], &[2.5]);
         for origin in [ALONE, shared] {
             assert_eq!(
-                validate_command(&m, "ankle", LIM, origin),
+                validate_command(&m, &["ankle"], LIM, origin),
                 Err(Reject::OtherSim)
             );
         }
         let m = cmd("lqr", &["ankle"], &[], &[2.5]);
-        assert!(validate_command(&m, "ankle", LIM, ALONE).is_ok());
+        assert!(validate_command(&m, &["ankle"], LIM, ALONE).is_ok());
         assert_eq!(
-            validate_command(&m, "ankle", LIM, shared),
+            validate_command(&m, &["ankle"], LIM, shared),
             Err(Reject::AmbiguousSource)
         );
         let m = cmd("@sim#0123abcd", &["ankle"], &[], &[2.5]);
         assert_eq!(
-            validate_command(&m, "ankle", LIM, ALONE),
+            validate_command(&m, &["ankle"], LIM, ALONE),
             Err(Reject::NoSource)
         );
         assert_eq!(split_source("a@b@c"), ("a", Some("b@c")));
@@ -317,25 +358,27 @@ mod tests {
         let sim = 5_000_000_000;
         let wall = 1_700_000_000_000_000_000;
         assert_eq!(
-            validate_impulse(&imp(1.0, 0.0, 0), sim, wall, 100.0),
-            Ok([1.0, 0.0, 0.0])
+            validate_impulse(&imp(1.0, 0.0, 0), sim, wall, 100.0, ONE_LINK),
+            Ok(([1.0, 0.0, 0.0], 0))
         );
-        assert!(validate_impulse(&imp(1.0, 0.0, 5), sim, wall, 100.0).is_ok());
-        assert!(validate_impulse(&imp(1.0, 0.0, 1_700_000_000), sim, wall, 100.0).is_ok());
+        assert!(validate_impulse(&imp(1.0, 0.0, 5), sim, wall, 100.0, ONE_LINK).is_ok());
+        assert!(
+            validate_impulse(&imp(1.0, 0.0, 1_700_000_000), sim, wall, 100.0, ONE_LINK).is_ok()
+        );
         assert_eq!(
-            validate_impulse(&imp(f64::NAN, 0.0, 0), sim, wall, 100.0),
+            validate_impulse(&imp(f64::NAN, 0.0, 0), sim, wall, 100.0, ONE_LINK),
             Err(Reject::NonFinite)
         );
         assert_eq!(
-            validate_impulse(&imp(1e6, 0.0, 0), sim, wall, 100.0),
+            validate_impulse(&imp(1e6, 0.0, 0), sim, wall, 100.0, ONE_LINK),
             Err(Reject::OutOfRange)
         );
         assert_eq!(
-            validate_impulse(&imp(1.0, 1.0, 0), sim, wall, 100.0),
+            validate_impulse(&imp(1.0, 1.0, 0), sim, wall, 100.0, ONE_LINK),
             Err(Reject::OutOfRange)
         );
         assert_eq!(
-            validate_impulse(&imp(1.0, 0.0, 99_999), sim, wall, 100.0),
+            validate_impulse(&imp(1.0, 0.0, 99_999), sim, wall, 100.0, ONE_LINK),
             Err(Reject::WrongStamp)
         );
         for frame in [
@@ -345,12 +388,102 @@ mod tests {
             let mut m = imp(1.0, 0.0, 0);
             m.header.frame_id = frame;
             assert_eq!(
-                validate_impulse(&m, sim, wall, 100.0),
+                validate_impulse(&m, sim, wall, 100.0, ONE_LINK),
                 Err(Reject::BadFrameId)
             );
         }
         let mut m = imp(1.0, 0.0, 0);
         m.header.frame_id = String::new();
-        assert!(validate_impulse(&m, sim, wall, 100.0).is_ok());
+        assert!(validate_impulse(&m, sim, wall, 100.0, ONE_LINK).is_ok());
+    }
+
+    #[test]
+    fn two_joint_commands_are_matched_by_name() {
+        let m = cmd("lqr", &["ankle", "hip"], &[], &[1.0, -2.0]);
+        let want = JointsCommand::Torque {
+            torque_nm: Joints::new(&[1.0, -2.0]).unwrap(),
+        };
+        assert_eq!(
+            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
+            want
+        );
+        // The same command with its names in the other order.
+        let m = cmd("lqr", &["hip", "ankle"], &[], &[-2.0, 1.0]);
+        assert_eq!(
+            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
+            want
+        );
+        let m = cmd("servo", &["hip", "ankle"], &[0.5, -0.5], &[20.0, 10.0]);
+        assert_eq!(
+            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
+            JointsCommand::Motor {
+                velocity_rad_s: Joints::new(&[-0.5, 0.5]).unwrap(),
+                max_torque_nm: Joints::new(&[10.0, 20.0]).unwrap(),
+            }
+        );
+        let cases = [
+            (cmd("c", &["ankle"], &[], &[1.0]), Reject::BadLength),
+            (cmd("c", &[], &[], &[1.0, 2.0]), Reject::BadLength),
+            (
+                cmd("c", &["ankle", "hip", "knee"], &[], &[1.0, 2.0, 3.0]),
+                Reject::BadLength,
+            ),
+            (
+                cmd("c", &["ankle", "ankle"], &[], &[1.0, 2.0]),
+                Reject::WrongJoint,
+            ),
+            (
+                cmd("c", &["ankle", "knee"], &[], &[1.0, 2.0]),
+                Reject::WrongJoint,
+            ),
+            (cmd("c", &["ankle", "hip"], &[], &[1.0]), Reject::BadLength),
+            (
+                cmd("c", &["ankle", "hip"], &[1.0], &[1.0, 2.0]),
+                Reject::BadLength,
+            ),
+            (
+                cmd("c", &["ankle", "hip"], &[], &[1.0, f64::NAN]),
+                Reject::NonFinite,
+            ),
+            (
+                cmd("c", &["hip", "ankle"], &[], &[1e9, 0.0]),
+                Reject::OutOfRange,
+            ),
+            (
+                cmd("c", &["ankle", "hip"], &[1.0, 1.0], &[1.0, -1.0]),
+                Reject::OutOfRange,
+            ),
+        ];
+        for (m, want) in cases {
+            assert_eq!(validate_command(&m, LEG, LIM, ALONE), Err(want), "{m:?}");
+        }
+    }
+
+    #[test]
+    fn an_impulse_names_the_link_it_pushes() {
+        let sim = 5_000_000_000;
+        let wall = 0;
+        let links: &[&str] = &["lower", "upper"];
+        for (frame, want) in [
+            ("", Ok(1)),
+            ("world", Ok(1)),
+            ("upper", Ok(1)),
+            ("lower", Ok(0)),
+        ] {
+            let mut m = imp(1.0, 0.0, 0);
+            m.header.frame_id = frame.into();
+            assert_eq!(
+                validate_impulse(&m, sim, wall, 100.0, links).map(|(_, l)| l),
+                want,
+                "{frame:?}"
+            );
+        }
+        let mut m = imp(1.0, 0.0, 0);
+        m.header.frame_id = "sphere".into();
+        assert_eq!(
+            validate_impulse(&m, sim, wall, 100.0, links),
+            Err(Reject::BadFrameId)
+        );
+        assert!(validate_impulse(&m, sim, wall, 100.0, ONE_LINK).is_ok());
     }
 }

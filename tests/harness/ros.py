@@ -185,15 +185,17 @@ class Ros:
         pub = self.publisher(topic)
         return wait_until(lambda: pub.get_subscription_count() >= n, timeout)
 
-    def impulse(self, torque_xyz=(0.0, 1.0, 0.0), ack_timeout: float = 5.0) -> bool:
-        """Publish one impulse and wait until every matched reader acknowledged
-        it (a reader that matched us late gets it on the writer's resend).
-        Returns False if not acknowledged within `ack_timeout`."""
+    def impulse(self, torque_xyz=(0.0, 1.0, 0.0), ack_timeout: float = 5.0, frame_id: str = "world") -> bool:
+        """Publish one impulse on the link `frame_id` ("world": the sim's
+        default, the top link) and wait until every matched reader
+        acknowledged it (a reader that matched us late gets it on the
+        writer's resend). Returns False if not acknowledged within
+        `ack_timeout`."""
         from geometry_msgs.msg import WrenchStamped
         from rclpy.duration import Duration
 
         m = WrenchStamped()
-        m.header.frame_id = "world"
+        m.header.frame_id = frame_id
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque_xyz)
         pub = self.publisher("/impulse")
         pub.publish(m)

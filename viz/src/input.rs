@@ -16,8 +16,9 @@ pub const MAX_PAYLOAD_BYTES: usize = 4096;
 pub const MAX_FRAME_ID_LEN: usize = sim_node::wire::MAX_SOURCE_LEN;
 /// Longest accepted controller name.
 pub const MAX_CONTROLLER_NAME_LEN: usize = sim_node::wire::MAX_SOURCE_LEN;
-/// The `frame_id` of an impulse whose client gave none.
-pub const DEFAULT_FRAME_ID: &str = "viz";
+/// The `frame_id` of an impulse whose client gave none: the world frame, which the sim reads as
+/// its default link (the top of the chain).
+pub const DEFAULT_FRAME_ID: &str = "world";
 
 /// Why client input was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -53,7 +54,7 @@ pub enum Refusal {
     BadControllerName(String),
 }
 
-/// The JSON a client publishes: a WrenchStamped, every field optional (absent = 0 / "viz").
+/// The JSON a client publishes: a WrenchStamped, every field optional (absent = 0 / "world").
 #[derive(Debug, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct ImpulseJson {
@@ -128,14 +129,15 @@ pub fn impulse(payload: &[u8], max_torque_nm: f64) -> Result<WrenchStamped, Refu
             torque: j.wrench.torque.into(),
         },
     };
-    // The stamp the client sent is ignored (viz stamps 0); the rest is the sim's own check.
+    // The stamp the client sent is ignored (viz stamps 0); the rest is the sim's own check, with
+    // every scenario's links (the sim checks the link against its own).
     let _ = j.header.stamp;
-    sim_node::wire::validate_impulse(&msg, 0, 0, max_torque_nm).map_err(|r| {
-        Refusal::BadImpulse {
+    sim_node::wire::validate_impulse(&msg, 0, 0, max_torque_nm, &sim_core::ALL_LINKS).map_err(
+        |r| Refusal::BadImpulse {
             reason: r.label(),
             max_torque_nm,
-        }
-    })?;
+        },
+    )?;
     Ok(msg)
 }
 

@@ -39,7 +39,7 @@ use control::model::{
     zoh, DesignModel, Plant, ScenarioKind, DEFAULT_PERIOD_S, STANDARD_GRAVITY_M_S2,
 };
 use control::theory::{predict_joints, JointsPredictionSpec, Pole, Prediction};
-use leg::{leg_params, TheoryScenario};
+use leg::leg_params;
 use print::{csv, g, table};
 
 #[derive(Parser, Debug)]
@@ -86,7 +86,7 @@ struct PredictArgs {
     /// R = I₂, and for --law gains K with rows (130, 37, 35, 11) and (40, 35, 12, 6); --gravity applies; one
     /// --impulse value T is a torque T on the top link (joint forces [T, T]).
     #[arg(long, value_enum, default_value = "ankle")]
-    scenario: TheoryScenario,
+    scenario: ScenarioKind,
     /// The leg's geometry for --scenario leg, JSON {"lower": {..}, "upper": {..}}, each
     /// {"length_m", "mass_kg", "width_m", "com_m"?, "inertia_kgm2"?}; default lower 0.5 m 4 kg,
     /// upper 0.5 m 8 kg, 0.05 m wide, uniform.
@@ -363,6 +363,7 @@ fn scenario_plant(a: &PredictArgs, kind: ScenarioKind) -> Result<Plant, String> 
                 b: a.b.unwrap_or(1.0),
             }
         }
+        ScenarioKind::Leg => return Err("the leg is not a one-joint plant".into()),
     };
     plant.validate().map_err(|e| e.to_string())?;
     Ok(plant)
@@ -485,14 +486,12 @@ fn run_predict(a: &PredictArgs) -> Result<String, String> {
             let text = format!("{} ({} joints)", plant.name, plant.joints());
             run_plant(a, JointsParams::defaults_for(plant), &text, None)
         }
-        None if a.scenario == TheoryScenario::Leg => {
+        None if a.scenario == ScenarioKind::Leg => {
             let (params, text) = leg_params(a)?;
             run_plant(a, params, &text, None)
         }
         None => {
-            let TheoryScenario::Stack(kind) = a.scenario else {
-                unreachable!("the leg is handled above")
-            };
+            let kind = a.scenario;
             if a.leg_geometry.is_some() {
                 return Err("--leg-geometry applies to --scenario leg only".into());
             }

@@ -98,12 +98,17 @@ fn validation_and_zoh_errors() {
 fn scenario_kind_names_round_trip() {
     for k in ScenarioKind::ALL {
         assert_eq!(k.to_string().parse::<ScenarioKind>().unwrap(), k);
-        assert_eq!(Plant::default_for(k).kind(), k);
+        if let Some(p) = Plant::default_for(k) {
+            assert_eq!(p.kind(), k);
+            assert_eq!(k.joints(), 1);
+        }
         let json = serde_json::to_string(&k).unwrap();
         assert_eq!(json, format!("\"{k}\""));
         use clap::ValueEnum;
         assert_eq!(ScenarioKind::from_str(k.name(), false).unwrap(), k);
     }
+    assert_eq!(Plant::default_for(ScenarioKind::Leg), None);
+    assert_eq!(ScenarioKind::Leg.joint_names(), ["ankle", "hip"]);
     let e = "hip".parse::<ScenarioKind>().unwrap_err();
     assert!(e.to_string().contains("'hip'"), "{e}");
 }

@@ -1,17 +1,19 @@
-//! `controller_node`'s flags and params YAML, resolved into a
-//! [`LawParams`]. Precedence: defaults < `--params-file` < flags. The same
-//! parameter names are served over the rcl_interfaces parameter services, and
-//! [`apply_parameter`] maps a set request onto a copy of the params.
+//! `controller_node`'s flags and params YAML, resolved into a [`Design`]
+//! ([`LawParams`] and, for the leg, its N-joint weights and gain).
+//! Precedence: defaults < `--params-file` < flags. The same parameter names
+//! are served over the rcl_interfaces parameter services, and
+//! [`apply_parameter`] maps a set request onto a copy of the design.
 
 use std::path::PathBuf;
 
 use clap::Parser;
-use control::law::{build, ControlError, Law, LawParams};
-use control::model::Plant;
+use control::law::{build_joints, ControlError, Controller, Law, LawParams};
+use control::model::{DesignModel, Plant};
 use msgs::param_table::{Choice, ParamError, ParamSpec};
 use msgs::scenario::ScenarioKind;
 use ros2_client::ParameterValue;
 
+use crate::design::{k_matrix, q_matrix, row_major, Design};
 use crate::params::{Apply, LAW_NAMES, TABLE};
 
 fn law_parser() -> impl clap::builder::TypedValueParser<Value = Law> {
@@ -35,15 +37,23 @@ pub struct Cli {
     /// Node name and frame_id of the commands (default: the law's name).
     #[arg(long)]
     pub name: Option<String>,
-    /// Fixed gain K of the `gains` law, "K1,K2" (u = −K·x).
+    /// Fixed gain K of the `gains` law, "K1,K2" (u = −K·x); N joints: the N × 2N matrix,
+    /// row-major.
     #[arg(long)]
     pub k: Option<String>,
-    /// LQR state weight: "q11,q22" (diagonal) or "q11,q12,q21,q22".
+    /// LQR state weight: "q11,q22" (diagonal) or "q11,q12,q21,q22"; N joints: 2N diagonal
+    /// entries or the 2N × 2N matrix, row-major.
     #[arg(long)]
     pub q: Option<String>,
-    /// LQR input weight R (> 0).
+    /// LQR input weight R (> 0; N joints: R = r·I).
     #[arg(long)]
     pub r: Option<f64>,
+    /// The per-tick map the lqr gain is designed on: zoh | ode.
+    #[arg(long, value_parser = msgs::param_table::choice_parser::<DesignModel>())]
+    pub design_model: Option<DesignModel>,
+    /// Semi-implicit Euler steps per period of the `ode` design model (the sim's substeps).
+    #[arg(long)]
+    pub design_substeps: Option<u32>,
     /// Servo gain s, 1/s (v = s·(q_d − q)); stable only for s·h < 2.
     #[arg(long)]
     pub s: Option<f64>,
@@ -59,7 +69,7 @@ pub struct Cli {
     /// Symmetric torque limit, N·m (torque laws).
     #[arg(long)]
     pub torque_limit_nm: Option<f64>,
-    /// Plant model for the LQR design: ankle | falling_body.
+    /// Plant model for the design: ankle | falling_body | leg.
     #[arg(long, value_parser = msgs::param_table::choice_parser::<ScenarioKind>())]
     pub scenario: Option<ScenarioKind>,
     /// Ankle mass, kg.
@@ -68,7 +78,7 @@ pub struct Cli {
     /// Ankle length, m.
     #[arg(long)]
     pub length_m: Option<f64>,
-    /// Ankle gravity, m/s².
+    /// Gravity of the ankle or leg plant, m/s².
     #[arg(long)]
     pub gravity: Option<f64>,
     /// Falling body input gain b, rad/(s²·N·m).
@@ -100,8 +110,12 @@ pub struct ControllerConfig {
     pub name: String,
     /// The law.
     pub law: Law,
-    /// Its parameters.
+    /// Its one-joint parameters (the knobs every plant uses).
     pub params: LawParams,
+    /// The leg's part of the design, for `--scenario leg`.
+    pub leg: Option<crate::design::LegDesign>,
+    /// The plant the law is designed for.
+    pub scenario: ScenarioKind,
     /// Only answer states of this joint.
     pub joint: Option<String>,
     /// The standard `use_sim_time` parameter (from the params file).
@@ -137,6 +151,28 @@ fn q_from(v: &[f64]) -> [[f64; 2]; 2] {
     }
 }
 
+impl ControllerConfig {
+    /// The design its law is built from.
+    pub fn design(&self) -> Design {
+        Design {
+            one: self.params,
+            leg: self.leg.clone(),
+        }
+    }
+}
+
+/// Build `law` on `design` (validates it as a whole).
+pub fn build_design(law: Law, design: &Design) -> Result<Box<dyn Controller>, ControlError> {
+    build_joints(law, &design.law_params()?)
+}
+
+fn bad_len(name: &str, n: usize, what: &str) -> ParamError {
+    ParamError::new(
+        name,
+        format!("has the wrong length for {n} joints: expected {what}"),
+    )
+}
+
 fn as_f64(name: &str, v: &ParameterValue) -> Result<f64, ParamError> {
     match v {
         ParameterValue::Double(d) => Ok(*d),
@@ -168,25 +204,55 @@ fn as_array(name: &str, v: &ParameterValue) -> Result<Vec<f64>, ParamError> {
 /// cannot use is refused with its reason.
 pub fn apply_parameter(
     law: Law,
-    params: &LawParams,
+    design: &Design,
     name: &str,
     value: &ParameterValue,
-) -> Result<LawParams, ConfigError> {
+) -> Result<Design, ConfigError> {
     TABLE.check_runtime(name, value)?;
-    let p = set_field(law, params, name, value)?;
-    build(law, &p).map_err(ConfigError::Model)?;
-    Ok(p)
+    let d = set_field(law, design, name, value)?;
+    build_design(law, &d).map_err(ConfigError::Model)?;
+    Ok(d)
 }
 
 /// Write one run-time parameter into a copy of `params` (the law's own
 /// validation happens when it is built).
 fn set_field(
     law: Law,
-    params: &LawParams,
+    design: &Design,
     name: &str,
     value: &ParameterValue,
-) -> Result<LawParams, ParamError> {
-    let mut p = *params;
+) -> Result<Design, ParamError> {
+    let mut d = design.clone();
+    let n = d.joints();
+    if let Some(leg) = &mut d.leg {
+        match name {
+            "k" if law != Law::Lqr => {
+                leg.k = k_matrix(n, &as_array(name, value)?)
+                    .ok_or_else(|| bad_len(name, n, "N × 2N entries"))?;
+                return Ok(d);
+            }
+            "q" => {
+                leg.q = q_matrix(n, &as_array(name, value)?)
+                    .ok_or_else(|| bad_len(name, n, "2N (diagonal) or 4N² entries"))?;
+                return Ok(d);
+            }
+            "gravity" => {
+                leg.gravity_m_s2 = as_f64(name, value)?;
+                return Ok(d);
+            }
+            "mass_kg" | "length_m" => {
+                return Err(ParamError::new(name, "applies to the ankle plant only"))
+            }
+            "b" => {
+                return Err(ParamError::new(
+                    name,
+                    "applies to the falling_body plant only",
+                ))
+            }
+            _ => {}
+        }
+    }
+    let p = &mut d.one;
     match name {
         "k" => {
             if law == Law::Lqr {
@@ -196,10 +262,49 @@ fn set_field(
                 ));
             }
             let a = as_array(name, value)?;
+            if a.len() != 2 {
+                return Err(bad_len(name, n, "2 entries"));
+            }
             p.k = [a[0], a[1]];
         }
-        "q" => p.q = q_from(&as_array(name, value)?),
+        "q" => {
+            let a = as_array(name, value)?;
+            if a.len() != 2 && a.len() != 4 {
+                return Err(bad_len(name, n, "2 (diagonal) or 4 entries"));
+            }
+            p.q = q_from(&a);
+        }
         "r" => p.r = as_f64(name, value)?,
+        "design_model" => {
+            p.design_model = match value {
+                ParameterValue::String(s) => {
+                    DesignModel::of(name, &ParameterValue::String(s.clone()))?
+                }
+                other => {
+                    return Err(ParamError::new(
+                        name,
+                        format!(
+                            "expected a string, got {}",
+                            msgs::param_table::describe_value(other)
+                        ),
+                    ))
+                }
+            }
+        }
+        "design_substeps" => match value {
+            ParameterValue::Integer(i) if (1..=100_000).contains(i) => {
+                p.design_substeps = *i as u32
+            }
+            other => {
+                return Err(ParamError::new(
+                    name,
+                    format!(
+                        "expected an integer in 1..=100000, got {}",
+                        msgs::param_table::describe_value(other)
+                    ),
+                ))
+            }
+        },
         "s" => p.s_per_s = as_f64(name, value)?,
         "servo_max_torque_nm" => p.servo_max_torque_nm = as_f64(name, value)?,
         "target_rad" => p.target_rad = as_f64(name, value)?,
@@ -238,24 +343,31 @@ fn set_field(
         }
         other => return Err(ParamError::new(other, "read-only or unknown")),
     }
-    Ok(p)
+    Ok(d)
 }
 
 /// The parameters this controller declares, with their current values.
 pub fn declared(
     cfg: &ControllerConfig,
-    k_now: [f64; 2],
+    k_now: Vec<f64>,
 ) -> Vec<(&'static ParamSpec<Apply>, ParameterValue)> {
     use ParameterValue::*;
     let p = &cfg.params;
-    let (ankle, b) = match p.plant {
+    let (mut ankle, mut b) = match p.plant {
         Plant::Ankle {
-            mass_kg,
-            length_m,
-            gravity_m_s2,
-        } => (Some((mass_kg, length_m, gravity_m_s2)), None),
+            mass_kg, length_m, ..
+        } => (Some((mass_kg, length_m)), None),
         Plant::FallingBody { b } => (None, Some(b)),
     };
+    let mut gravity = match p.plant {
+        Plant::Ankle { gravity_m_s2, .. } => Some(gravity_m_s2),
+        Plant::FallingBody { .. } => None,
+    };
+    let mut q = vec![p.q[0][0], p.q[0][1], p.q[1][0], p.q[1][1]];
+    if let Some(leg) = &cfg.leg {
+        (ankle, b, gravity) = (None, None, Some(leg.gravity_m_s2));
+        q = row_major(&leg.q);
+    }
     TABLE
         .declared()
         .filter_map(|spec| {
@@ -263,8 +375,11 @@ pub fn declared(
                 "law" => String(cfg.law.as_str().into()),
                 "controller_name" => String(cfg.name.clone()),
                 "period_s" => Double(p.period_s),
-                "k" => DoubleArray(k_now.to_vec()),
-                "q" => DoubleArray(vec![p.q[0][0], p.q[0][1], p.q[1][0], p.q[1][1]]),
+                "k" => DoubleArray(k_now.clone()),
+                "q" => DoubleArray(q.clone()),
+                "design_model" => String(p.design_model.name().into()),
+                "design_substeps" => Integer(i64::from(p.design_substeps)),
+                "scenario" => String(cfg.scenario.name().into()),
                 "r" => Double(p.r),
                 "s" => Double(p.s_per_s),
                 "servo_max_torque_nm" => Double(p.servo_max_torque_nm),
@@ -272,7 +387,7 @@ pub fn declared(
                 "torque_limit_nm" => Double(p.torque_limit_nm.unwrap_or(0.0)),
                 "mass_kg" => Double(ankle?.0),
                 "length_m" => Double(ankle?.1),
-                "gravity" => Double(ankle?.2),
+                "gravity" => Double(gravity?),
                 "b" => Double(b?),
                 other => unreachable!("declared parameter '{other}' has no value"),
             };
@@ -363,7 +478,7 @@ impl ControllerConfig {
             (None, None) => ScenarioKind::Ankle,
         };
         params.plant = match scenario {
-            ScenarioKind::Ankle => Plant::default(),
+            ScenarioKind::Ankle | ScenarioKind::Leg => Plant::default(),
             ScenarioKind::FallingBody => Plant::FallingBody { b: 1.0 },
         };
         let rate = cli.rate_hz.or(file_f64("rate_hz"));
@@ -383,26 +498,28 @@ impl ControllerConfig {
             }
             params.period_s = period;
         }
+        let mut design = Design::for_scenario(scenario, params);
         // Params file first (the same rules as `ros2 param set`), then the flags.
         let mut file_k = None;
         for (key, pv) in &given {
             match TABLE.spec(key).apply {
                 Apply::StartUp => continue,
                 Apply::Law if *key == "k" => file_k = Some(pv.clone()),
-                Apply::Law => params = apply_unchecked(params, key, pv)?,
+                Apply::Law => design = apply_unchecked(&design, key, pv)?,
             }
         }
         if law != Law::Lqr {
             if let Some(k) = &file_k {
-                params = apply_unchecked(params, "k", k)?;
+                design = apply_unchecked(&design, "k", k)?;
             }
         }
         if let Some(k) = &cli.k {
-            let v = parse_vec("k", k)?;
-            params.k = [v[0], v[1]];
+            let v = ParameterValue::DoubleArray(parse_vec("k", k)?);
+            design = apply_unchecked(&design, "k", &v)?;
         }
         if let Some(q) = &cli.q {
-            params.q = q_from(&parse_vec("q", q)?);
+            let v = ParameterValue::DoubleArray(parse_vec("q", q)?);
+            design = apply_unchecked(&design, "q", &v)?;
         }
         for (name, val) in [
             ("r", cli.r),
@@ -418,15 +535,25 @@ impl ControllerConfig {
             if let Some(x) = val {
                 let pv = ParameterValue::Double(x);
                 TABLE.spec(name).check(&pv)?;
-                params = apply_unchecked(params, name, &pv)?;
+                design = apply_unchecked(&design, name, &pv)?;
             }
         }
-        params.allow_unstable = cli.allow_unstable;
-        let built = build(law, &params).map_err(ConfigError::Model)?;
+        if let Some(m) = cli.design_model {
+            design.one.design_model = m;
+        }
+        if let Some(n) = cli.design_substeps {
+            let pv = ParameterValue::Integer(i64::from(n));
+            TABLE.spec("design_substeps").check(&pv)?;
+            design = apply_unchecked(&design, "design_substeps", &pv)?;
+        }
+        design.one.allow_unstable = cli.allow_unstable;
+        let built = build_design(law, &design).map_err(ConfigError::Model)?;
         // An lqr's k is derived (dlqr); a dumped one must be the same gain.
         if let (Law::Lqr, Some(ParameterValue::DoubleArray(k))) = (law, &file_k) {
-            let derived = built.gain().unwrap_or(params.k);
-            if !(same(k[0], derived[0]) && same(k[1], derived[1])) {
+            let derived = built.gain_matrix().map(row_major).unwrap_or_default();
+            let matches =
+                k.len() == derived.len() && k.iter().zip(&derived).all(|(a, b)| same(*a, *b));
+            if !matches {
                 return Err(err(
                     "k",
                     format!(
@@ -441,10 +568,18 @@ impl ControllerConfig {
                 .spec("joint")
                 .check(&ParameterValue::String(j.clone()))?;
         }
+        if let (Some(j), ScenarioKind::Leg) = (&joint, scenario) {
+            return Err(err(
+                "joint",
+                format!("'{j}' selects one joint; the leg's controller answers the states of all its joints"),
+            ));
+        }
         Ok(Self {
             name,
             law,
-            params,
+            params: design.one,
+            leg: design.leg,
+            scenario,
             joint,
             use_sim_time,
         })
@@ -453,8 +588,8 @@ impl ControllerConfig {
 
 /// Start-up merge of one value: shape-checked, validated later as a whole
 /// (`k` is accepted for every law so one params file can serve several).
-fn apply_unchecked(p: LawParams, name: &str, v: &ParameterValue) -> Result<LawParams, ParamError> {
-    set_field(Law::Gains, &p, name, v)
+fn apply_unchecked(d: &Design, name: &str, v: &ParameterValue) -> Result<Design, ParamError> {
+    set_field(Law::Gains, d, name, v)
 }
 
 #[cfg(test)]

@@ -49,23 +49,36 @@ fn with_file(c: Cli, yaml: &str, tag: &str) -> Result<ControllerConfig, ConfigEr
 
 #[test]
 fn a_dump_of_the_declared_parameters_is_accepted() {
-    for law in ["lqr", "gains", "servo", "open_loop"] {
-        let c = ControllerConfig::resolve(&cli(law)).unwrap();
-        let k = build(c.law, &c.params)
-            .unwrap()
-            .gain()
-            .unwrap_or(c.params.k);
+    for (law, scenario) in [
+        ("lqr", "ankle"),
+        ("gains", "ankle"),
+        ("servo", "ankle"),
+        ("open_loop", "ankle"),
+        ("lqr", "leg"),
+        ("gains", "leg"),
+    ] {
+        let mut flags = cli(law);
+        flags.scenario = Some(ScenarioKind::parse(scenario).unwrap());
+        let c = ControllerConfig::resolve(&flags).unwrap();
+        let built = build_design(c.law, &c.design()).unwrap();
+        let k = built
+            .gain_matrix()
+            .map(row_major)
+            .unwrap_or_else(|| row_major(&c.design().law_params().unwrap().k));
         let mut yaml = format!("/{law}:\n  ros__parameters:\n    use_sim_time: false\n");
         for (spec, v) in declared(&c, k) {
             let v = match v {
                 ParameterValue::Double(d) => format!("{d:?}"),
                 ParameterValue::String(s) => format!("'{s}'"),
                 ParameterValue::DoubleArray(a) => format!("{a:?}"),
+                ParameterValue::Integer(i) => i.to_string(),
                 other => panic!("{other:?}"),
             };
             yaml.push_str(&format!("    {}: {v}\n", spec.name));
         }
-        let back = with_file(cli(law), &yaml, law).unwrap_or_else(|e| panic!("{yaml}\n{e}"));
+        let back = with_file(cli(law), &yaml, &format!("{law}-{scenario}"))
+            .unwrap_or_else(|e| panic!("{yaml}\n{e}"));
+        assert_eq!(back.design(), c.design(), "{law} {scenario}");
         assert_eq!(back.params.period_s, c.params.period_s);
         assert!(!back.use_sim_time);
     }
@@ -113,37 +126,37 @@ fn parameter_sets_are_validated_by_building_the_law() {
     let c = ControllerConfig::resolve(&cli("gains")).unwrap();
     let p = apply_parameter(
         Law::Gains,
-        &c.params,
+        &c.design(),
         "k",
         &ParameterValue::DoubleArray(vec![100.0, 20.0]),
     )
     .unwrap();
-    assert_eq!(p.k, [100.0, 20.0]);
+    assert_eq!(p.one.k, [100.0, 20.0]);
     assert!(apply_parameter(
         Law::Gains,
-        &c.params,
+        &c.design(),
         "k",
         &ParameterValue::DoubleArray(vec![1.0])
     )
     .is_err());
     assert!(apply_parameter(
         Law::Gains,
-        &c.params,
+        &c.design(),
         "k",
         &ParameterValue::DoubleArray(vec![f64::NAN, 1.0])
     )
     .is_err());
     assert!(apply_parameter(
         Law::Lqr,
-        &c.params,
+        &c.design(),
         "k",
         &ParameterValue::DoubleArray(vec![1.0, 1.0])
     )
     .is_err());
-    assert!(apply_parameter(Law::Lqr, &c.params, "r", &ParameterValue::Double(0.0)).is_err());
+    assert!(apply_parameter(Law::Lqr, &c.design(), "r", &ParameterValue::Double(0.0)).is_err());
     assert!(apply_parameter(
         Law::Gains,
-        &c.params,
+        &c.design(),
         "law",
         &ParameterValue::String("lqr".into())
     )

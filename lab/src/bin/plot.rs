@@ -162,10 +162,7 @@ fn run(cli: &Cli) -> lab::Result<String> {
             ..RunSpec::new(sc, law, 0.0, cli.duration)
         };
         let r = run_in_process(&spec)?;
-        let joint = match sc {
-            ScenarioConfig::Ankle(_) => "ankle",
-            ScenarioConfig::FallingBody(_) => "hip",
-        };
+        let joint = sc.kind().joint_names()[0];
         let label = format!(
             "in-process lockstep run ({}, {} substep{})",
             if joint == "ankle" {

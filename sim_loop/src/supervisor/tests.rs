@@ -2,8 +2,14 @@
 
 use super::*;
 
-fn torque(t: f64) -> Actuation {
-    Actuation::Torque { torque_nm: t }
+fn torque(t: f64) -> JointsCommand {
+    JointsCommand::Torque {
+        torque_nm: Joints::one(t),
+    }
+}
+
+fn rate(omega_rad_s: f64) -> Joints {
+    Joints::one(omega_rad_s)
 }
 
 fn sup(active: &str) -> (Supervisor, Arc<SwitchGate>) {
@@ -25,7 +31,7 @@ fn both_heard_with_failover(failover: &str) -> (Supervisor, Arc<SwitchGate>) {
     s.begin_tick(0);
     s.offer("lqr", 0, torque(1.0));
     s.offer("gains", 0, torque(2.0));
-    s.decide(0.0);
+    s.decide(&rate(0.0));
     (s, gate)
 }
 
@@ -38,7 +44,7 @@ fn only_the_active_controllers_stamp_matched_command_is_applied() {
     assert!(!s.has_command());
     assert_eq!(s.offer("lqr", 100, torque(1.0)), Offer::Accepted);
     assert_eq!(s.offer("lqr", 100, torque(2.0)), Offer::Duplicate);
-    let d = s.decide(0.0);
+    let d = s.decide(&rate(0.0));
     assert_eq!(d.actuation, torque(1.0));
     assert_eq!(d.source, Source::Active);
     assert_eq!(d.watchdog, WatchdogState::Ok);
@@ -49,25 +55,25 @@ fn stale_holds_then_lost_applies_fallback_then_recovers() {
     let (mut s, _g) = sup("lqr");
     s.begin_tick(0);
     s.offer("lqr", 0, torque(3.0));
-    assert_eq!(s.decide(0.0).source, Source::Active);
+    assert_eq!(s.decide(&rate(0.0)).source, Source::Active);
     for k in 1..=2 {
         s.begin_tick(k);
-        let d = s.decide(0.0);
+        let d = s.decide(&rate(0.0));
         assert_eq!(d.source, Source::Held, "tick {k}");
         assert_eq!(d.actuation, torque(3.0));
         assert_eq!(d.watchdog, WatchdogState::Stale(k as u32));
     }
     s.begin_tick(3);
-    let d = s.decide(2.0);
+    let d = s.decide(&rate(2.0));
     assert_eq!(d.source, Source::Fallback);
     assert!(d.became_lost);
     assert_eq!(d.watchdog, WatchdogState::Lost);
     assert_eq!(d.actuation, torque(0.0));
     s.begin_tick(4);
-    assert!(!s.decide(0.0).became_lost, "lost is reported once");
+    assert!(!s.decide(&rate(0.0)).became_lost, "lost is reported once");
     s.begin_tick(5);
     s.offer("lqr", 5, torque(-1.0));
-    let d = s.decide(0.0);
+    let d = s.decide(&rate(0.0));
     assert!(d.recovered);
     assert_eq!(d.actuation, torque(-1.0));
 }
@@ -76,7 +82,7 @@ fn stale_holds_then_lost_applies_fallback_then_recovers() {
 fn a_command_after_the_decision_is_late_not_applied() {
     let (mut s, _g) = sup("lqr");
     s.begin_tick(7);
-    assert_eq!(s.decide(0.0).source, Source::Fallback);
+    assert_eq!(s.decide(&rate(0.0)).source, Source::Fallback);
     assert_eq!(s.offer("lqr", 7, torque(1.0)), Offer::Late);
     assert!(!s.has_command());
     s.begin_tick(8);
@@ -86,7 +92,21 @@ fn a_command_after_the_decision_is_late_not_applied() {
 #[test]
 fn damp_fallback_opposes_velocity() {
     let f = Fallback::parse("damp", 2.0).unwrap();
-    assert_eq!(f.actuation(1.5), torque(-3.0));
+    assert_eq!(f.actuation(&rate(1.5)), torque(-3.0));
+    // Per joint, on every joint.
+    let two = Joints::new(&[1.5, -0.5]).unwrap();
+    assert_eq!(
+        f.actuation(&two),
+        JointsCommand::Torque {
+            torque_nm: Joints::new(&[-3.0, 1.0]).unwrap()
+        }
+    );
+    assert_eq!(
+        Fallback::Zero.actuation(&two),
+        JointsCommand::Torque {
+            torque_nm: Joints::new(&[0.0, 0.0]).unwrap()
+        }
+    );
     assert_eq!(
         Fallback::parse("brake", 1.0),
         Err(FallbackError::Unknown("brake".into()))
@@ -105,7 +125,7 @@ fn switch_flips_at_the_tick_boundary_and_rejects_unknown_names() {
     s.begin_tick(0);
     s.offer("lqr", 0, torque(1.0));
     s.offer("gains", 0, torque(2.0));
-    s.decide(0.0);
+    s.decide(&rate(0.0));
     let err = g.request("nope").unwrap_err();
     assert!(
         matches!(&err, SwitchError::NotHeard { name, heard } if name == "nope" && heard == &["gains", "lqr"]),
@@ -120,7 +140,7 @@ fn switch_flips_at_the_tick_boundary_and_rejects_unknown_names() {
     assert_eq!(ev.to, "gains");
     assert_eq!(s.offer("lqr", 1, torque(1.0)), Offer::Standby);
     assert_eq!(s.offer("gains", 1, torque(2.5)), Offer::Accepted);
-    assert_eq!(s.decide(0.0).actuation, torque(2.5));
+    assert_eq!(s.decide(&rate(0.0)).actuation, torque(2.5));
 }
 
 #[test]
@@ -129,14 +149,14 @@ fn failover_takes_over_after_loss() {
     for k in 1..=3 {
         s.begin_tick(k);
         s.offer("gains", k, torque(2.0));
-        s.decide(0.0);
+        s.decide(&rate(0.0));
     }
     assert_eq!(s.watchdog(), WatchdogState::Lost);
     let ev = s.begin_tick(4).unwrap();
     assert!(ev.failover);
     assert_eq!(s.active(), "gains");
     s.offer("gains", 4, torque(2.0));
-    assert_eq!(s.decide(0.0).source, Source::Active);
+    assert_eq!(s.decide(&rate(0.0)).source, Source::Active);
 }
 
 #[test]
@@ -152,7 +172,7 @@ fn an_own_switch_needs_no_registry_entry_and_flips_at_the_boundary() {
     let (mut s, _g) = sup("lqr");
     s.begin_tick(0);
     s.offer("lqr", 0, torque(1.0));
-    s.decide(0.0);
+    s.decide(&rate(0.0));
     s.switch_next_tick("cold");
     assert_eq!(s.active(), "lqr");
     let ev = s.begin_tick(1).unwrap();
@@ -161,7 +181,7 @@ fn an_own_switch_needs_no_registry_entry_and_flips_at_the_boundary() {
         ("lqr", "cold", false)
     );
     assert_eq!(s.offer("cold", 1, torque(4.0)), Offer::Accepted);
-    assert_eq!(s.decide(0.0).actuation, torque(4.0));
+    assert_eq!(s.decide(&rate(0.0)).actuation, torque(4.0));
     assert!(s.begin_tick(2).is_none(), "the switch is made once");
 }
 
@@ -170,7 +190,7 @@ fn waiting_for_first_command_applies_fallback() {
     let (mut s, _g) = sup("lqr");
     for k in 0..10 {
         s.begin_tick(k);
-        let d = s.decide(0.0);
+        let d = s.decide(&rate(0.0));
         assert_eq!(d.source, Source::Fallback);
         assert_eq!(d.watchdog, WatchdogState::WaitingFirstCommand);
     }
@@ -188,7 +208,7 @@ fn a_dead_switch_target_escalates_to_lost_and_fails_over() {
             s.begin_tick(k);
             s.offer("lqr", k, torque(1.0));
         }
-        let d = s.decide(0.0);
+        let d = s.decide(&rate(0.0));
         assert_eq!(d.source, Source::Fallback);
         if d.became_lost {
             lost_at = Some(k);

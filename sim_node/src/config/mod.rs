@@ -11,7 +11,7 @@ use clap::Parser;
 use msgs::param_table::{choice_parser, Choice, ParamError, ParamSpec};
 use msgs::params::ParamMap;
 use ros2_client::ParameterValue;
-use sim_core::{AnkleConfig, AnkleJoint, FallingBodyConfig, ScenarioConfig, Stepper};
+use sim_core::{AnkleJoint, ScenarioConfig, Stepper};
 
 use crate::params::{Apply, TABLE};
 pub use crate::params::{FallbackKind, JointKind, Mode, ScenarioKind, StepperKind};
@@ -208,22 +208,28 @@ impl SimConfig {
     }
 
     /// The declared parameters with their start-up values; `plant` is the
-    /// built scenario's plant model (for `plant_b`).
+    /// built one-joint scenario's plant model (for `plant_b`).
     pub fn declared_values(
         &self,
-        plant: sim_core::Plant,
+        plant: Option<sim_core::Plant>,
     ) -> Vec<(&'static ParamSpec<Apply>, ParameterValue)> {
         use ParameterValue::{Double, Integer, String as S};
-        let common = match &self.scenario {
-            ScenarioConfig::Ankle(a) => &a.common,
-            ScenarioConfig::FallingBody(b) => &b.common,
-        };
+        let common = self.scenario.common();
         let ankle = match &self.scenario {
             ScenarioConfig::Ankle(a) => Some(a),
+            _ => None,
+        };
+        let leg = match &self.scenario {
+            ScenarioConfig::Leg(l) => Some(l),
+            _ => None,
+        };
+        let gravity = match &self.scenario {
+            ScenarioConfig::Ankle(a) => Some(a.gravity_m_s2),
+            ScenarioConfig::Leg(l) => Some(l.gravity_m_s2),
             ScenarioConfig::FallingBody(_) => None,
         };
         let plant_b = match plant {
-            sim_core::Plant::FallingBody { b } => Some(b),
+            Some(sim_core::Plant::FallingBody { b }) => Some(b),
             _ => None,
         };
         TABLE
@@ -245,7 +251,7 @@ impl SimConfig {
                     "substeps" => Integer(i64::from(self.substeps)),
                     "command_deadline_ms" => Double(self.command_deadline_s * 1000.0),
                     "lockstep_timeout_ms" => Double(self.lockstep_timeout_s * 1000.0),
-                    "joint_name" => S(msgs::scenario::joint_name(self.scenario_kind).into()),
+                    "joint_name" => S(self.scenario_kind.joint_names().join(",")),
                     "erp" => Double(common.erp),
                     "cfm" => Double(common.cfm),
                     "stepper" => S(match common.stepper {
@@ -257,7 +263,12 @@ impl SimConfig {
                     "plant_b" => Double(plant_b?),
                     "mass_kg" => Double(ankle?.mass_kg),
                     "length_m" => Double(ankle?.length_m),
-                    "gravity" => Double(ankle?.gravity_m_s2),
+                    "gravity" => Double(gravity?),
+                    "lower_length_m" => Double(leg?.geometry.lower.length_m),
+                    "lower_mass_kg" => Double(leg?.geometry.lower.mass_kg),
+                    "upper_length_m" => Double(leg?.geometry.upper.length_m),
+                    "upper_mass_kg" => Double(leg?.geometry.upper.mass_kg),
+                    "link_width_m" => Double(leg?.geometry.lower.width_m),
                     other => unreachable!("declared parameter '{other}' has no value"),
                 };
                 Some((spec, v))
@@ -404,13 +415,13 @@ fn check_derived(
     scenario: &ScenarioConfig,
 ) -> Result<(), ConfigError> {
     if let Some(j) = src.string("joint_name")? {
-        if j != msgs::scenario::joint_name(kind) {
+        let names = kind.joint_names().join(",");
+        if j != names {
             return Err(bad(
                 "joint_name",
                 format!(
-                    "'{j}' does not match the {} scenario's joint '{}' (it is derived; remove it or make it match)",
+                    "'{j}' does not match the {} scenario's joints '{names}' (it is derived; remove it or make it match)",
                     kind.name(),
-                    msgs::scenario::joint_name(kind)
                 ),
             ));
         }
@@ -463,10 +474,11 @@ impl SimConfig {
         let scenario_kind: ScenarioKind = src.choice_or_default("scenario")?;
         for spec in TABLE.0 {
             if let Some(only) = crate::params::scenario_only(spec.name) {
-                if only != scenario_kind && src.given(spec.name) {
+                if !only.contains(&scenario_kind) && src.given(spec.name) {
+                    let names: Vec<&str> = only.iter().map(|k| k.name()).collect();
                     return Err(bad(
                         spec.name,
-                        format!("applies to the {} scenario only", only.name()),
+                        format!("applies to the {} scenario only", names.join(" and ")),
                     ));
                 }
             }
@@ -516,15 +528,11 @@ impl SimConfig {
         let wait_subscribers = src.int_or_default("wait_subscribers")? as u32;
 
         // Scenario: start from its own defaults, override what was given.
-        let mut scenario = match scenario_kind {
-            ScenarioKind::Ankle => ScenarioConfig::Ankle(AnkleConfig::default()),
-            ScenarioKind::FallingBody => ScenarioConfig::FallingBody(FallingBodyConfig::default()),
-        };
+        let mut scenario = ScenarioConfig::default_for(scenario_kind);
+        let initial_angle_rad = src.f64("initial_angle_rad")?;
+        let initial_rate_rad_s = src.f64("initial_rate_rad_s")?;
         {
-            let common = match &mut scenario {
-                ScenarioConfig::Ankle(a) => &mut a.common,
-                ScenarioConfig::FallingBody(b) => &mut b.common,
-            };
+            let common = scenario.common_mut();
             common.control_period_s = period_s;
             common.substeps = substeps;
             if let Some(v) = src.f64("erp")? {
@@ -539,12 +547,41 @@ impl SimConfig {
                     StepperKind::QuickStep => Stepper::QuickStep { iterations: 20 },
                 };
             }
-            if let Some(v) = src.f64("initial_angle_rad")? {
-                common.initial_angle_rad = v;
+            if scenario_kind != ScenarioKind::Leg {
+                if let Some(v) = initial_angle_rad {
+                    common.initial_angle_rad = v;
+                }
+                if let Some(v) = initial_rate_rad_s {
+                    common.initial_rate_rad_s = v;
+                }
             }
-            if let Some(v) = src.f64("initial_rate_rad_s")? {
-                common.initial_rate_rad_s = v;
+        }
+        if let ScenarioConfig::Leg(l) = &mut scenario {
+            let width = src.f64_or_default("link_width_m")?;
+            l.geometry.lower = control::leg::LinkGeometry::uniform(
+                src.f64_or_default("lower_length_m")?,
+                src.f64_or_default("lower_mass_kg")?,
+                width,
+            );
+            l.geometry.upper = control::leg::LinkGeometry::uniform(
+                src.f64_or_default("upper_length_m")?,
+                src.f64_or_default("upper_mass_kg")?,
+                width,
+            );
+            if let Some(v) = src.f64("gravity")? {
+                l.gravity_m_s2 = v;
             }
+            if let Some(g) = src.bool("ground")? {
+                l.ground = g;
+            }
+            l.initial_angles_rad = [
+                initial_angle_rad.unwrap_or(0.0),
+                src.f64_or_default("initial_hip_angle_rad")?,
+            ];
+            l.initial_rates_rad_s = [
+                initial_rate_rad_s.unwrap_or(0.0),
+                src.f64_or_default("initial_hip_rate_rad_s")?,
+            ];
         }
         if let ScenarioConfig::Ankle(a) = &mut scenario {
             if let Some(v) = src.f64("mass_kg")? {
@@ -566,8 +603,8 @@ impl SimConfig {
                 a.ground = g;
             }
         }
-        // Validate the scenario now (Scenario::new checks every field again).
-        sim_core::Scenario::new(&scenario).map_err(refused)?;
+        // Validate the scenario now (Sim::new checks every field again).
+        sim_core::Sim::new(&scenario).map_err(refused)?;
         check_derived(&src, scenario_kind, &scenario)?;
 
         Ok(SimConfig {

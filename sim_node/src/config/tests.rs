@@ -41,14 +41,15 @@ fn command_timeout_ticks_has_the_run_time_rule_at_start_up() {
 
 #[test]
 fn a_dump_of_the_declared_parameters_is_accepted() {
-    for scenario in ["ankle", "falling_body"] {
+    for scenario in ["ankle", "falling_body", "leg"] {
         let kind = ScenarioKind::parse(scenario).unwrap();
         let c = SimConfig::resolve(&Cli {
             scenario: Some(kind),
             ..Cli::default()
         })
         .unwrap();
-        let plant = sim_core::Scenario::new(&c.scenario).unwrap().plant();
+        let sim = sim_core::Sim::new(&c.scenario).unwrap();
+        let plant = sim.as_single().map(|s| s.plant());
         let mut yaml = String::from("/sim:\n  ros__parameters:\n    use_sim_time: false\n");
         for (spec, v) in c.declared_values(plant) {
             let v = match v {

@@ -43,7 +43,7 @@ pub(super) struct DiagInput<'a> {
     pub mode: Mode,
     /// Control rate, Hz.
     pub rate_hz: f64,
-    /// The joint, for `hardware_id`.
+    /// The joints, comma-separated, for `hardware_id`.
     pub joint: &'a str,
     /// The counters.
     pub stats: &'a Stats,
@@ -239,10 +239,11 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
 pub(super) fn start_diagnostics(
     node: &mut Node,
     cfg: &SimConfig,
-    joint: &'static str,
+    joints: &'static [&'static str],
     shared: Arc<Shared>,
     events: smol::channel::Receiver<()>,
 ) -> anyhow::Result<()> {
+    let joint = joints.join(",");
     let n = Name::parse(topics::DIAGNOSTICS).context("diagnostics topic name")?;
     let t = node
         .create_topic(&n, DiagnosticArray::type_name(), &qos::diagnostics())
@@ -263,7 +264,7 @@ pub(super) fn start_diagnostics(
                         Either::Left((Ok(()), _)) => {}
                         Either::Right(_) => next += Duration::from_secs(1),
                     }
-                    if let Err(e) = publisher.publish(diagnostics(&cfg, joint, &shared)) {
+                    if let Err(e) = publisher.publish(diagnostics(&cfg, &joint, &shared)) {
                         warn!("publishing /diagnostics failed: {e:?}");
                     }
                     if shared.shutdown.load(Ordering::Relaxed) {

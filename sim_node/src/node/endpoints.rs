@@ -10,7 +10,7 @@ use msgs::{qos, topics, Clock, Header, JointState, RosMessage, StringMsg, Wrench
 use ros2_client::{Name, Node, Publisher, Subscription};
 use tracing::warn;
 
-use sim_core::TickOutput;
+use sim_core::SimState;
 
 use super::{stamp_of, Shared};
 use crate::stats::Stats;
@@ -91,15 +91,15 @@ pub(super) fn publish_active(ep: &Endpoints, name: &str) {
 }
 
 /// Publish `st` on `/joint_states` and its time on `/clock`.
-pub(super) fn publish_state(ep: &Endpoints, shared: &Shared, joint: &str, st: &TickOutput) {
+pub(super) fn publish_state(ep: &Endpoints, shared: &Shared, joints: &[&str], st: &SimState) {
     let stamp = stamp_of(st.sim_time_s);
-    let msg = JointState::single(
-        Header::new(stamp, shared.other_sims.instance()),
-        joint,
-        st.theta_rad,
-        st.omega_rad_s,
-        st.applied_torque_nm,
-    );
+    let msg = JointState {
+        header: Header::new(stamp, shared.other_sims.instance()),
+        name: joints.iter().map(|j| (*j).to_owned()).collect(),
+        position: st.position_rad.as_slice().to_vec(),
+        velocity: st.velocity_rad_s.as_slice().to_vec(),
+        effort: st.applied_torque_nm.as_slice().to_vec(),
+    };
     if let Err(e) = ep.states.publish(msg) {
         publish_failed(&shared.stats, topics::JOINT_STATES, e);
     }

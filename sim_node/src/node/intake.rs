@@ -18,7 +18,7 @@ use msgs::{topics, JointState};
 use ros2_client::Subscription;
 use tracing::{error, info};
 
-use sim_core::TickOutput;
+use sim_core::{LinkTorques, SimState, MAX_LINKS};
 use sim_loop::Waited;
 
 use super::endpoints::publish_state;
@@ -106,7 +106,7 @@ impl<S: CommandStream> NodeIo<'_, S> {
             instance: others.instance(),
             other_sims: others.present(),
         };
-        match wire::validate_command(msg, self.joint, self.limits, origin) {
+        match wire::validate_command(msg, self.joints, self.limits, origin) {
             Err(Reject::OtherSim) => {
                 s.reject_command(Reject::OtherSim);
                 if let (_, Some(i)) = wire::split_source(&msg.header.frame_id) {
@@ -127,7 +127,7 @@ impl<S: CommandStream> NodeIo<'_, S> {
 
     /// Wait for the active controller's command until `wait_until`,
     /// republishing `state` every `retry` (lockstep).
-    pub(super) fn wait_for_command(&mut self, sup: &mut Supervisor, state: &TickOutput) -> Waited {
+    pub(super) fn wait_for_command(&mut self, sup: &mut Supervisor, state: &SimState) -> Waited {
         if sup.active().is_empty() {
             return Waited::Timeout;
         }
@@ -162,7 +162,7 @@ impl<S: CommandStream> NodeIo<'_, S> {
                     if let (Some(r), Some(at)) = (retry, next_retry) {
                         if Instant::now() >= at {
                             // The latency still counts from the first publish.
-                            publish_state(self.ep, self.shared, self.joint, state);
+                            publish_state(self.ep, self.shared, self.joints, state);
                             next_retry = Some(Instant::now() + r);
                         }
                     }
@@ -198,10 +198,10 @@ impl<S: CommandStream> NodeIo<'_, S> {
         self.shared.stats.reject_command(r);
     }
 
-    /// World-frame torque of the valid `/impulse` messages queued for the
-    /// tick whose state is stamped `sim_ns` (bounded per tick).
-    pub(super) fn take_impulses(&mut self, sim_ns: i64) -> [f64; 3] {
-        let mut total = [0.0; 3];
+    /// World-frame torque per link of the valid `/impulse` messages queued
+    /// for the tick whose state is stamped `sim_ns` (bounded per tick).
+    pub(super) fn take_impulses(&mut self, sim_ns: i64) -> LinkTorques {
+        let mut total = [[0.0; 3]; MAX_LINKS];
         let wall_ns = wall_now_ns();
         for _ in 0..self.seeds.impulses_refused.new_refusals(&self.ep.impulses) {
             self.shared.stats.reject_impulse(Reject::TooLarge);
@@ -209,10 +209,16 @@ impl<S: CommandStream> NodeIo<'_, S> {
         for _ in 0..256 {
             match self.ep.impulses.take_seed(self.seeds.impulse()) {
                 Ok(Some((msg, _))) => {
-                    match wire::validate_impulse(&msg, sim_ns, wall_ns, self.max_torque_nm) {
-                        Ok(t) => {
-                            for i in 0..3 {
-                                total[i] += t[i];
+                    match wire::validate_impulse(
+                        &msg,
+                        sim_ns,
+                        wall_ns,
+                        self.max_torque_nm,
+                        self.links,
+                    ) {
+                        Ok((t, link)) => {
+                            for (sum, x) in total[link].iter_mut().zip(t) {
+                                *sum += x;
                             }
                             inc(&self.shared.stats.impulses_applied);
                         }

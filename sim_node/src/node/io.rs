@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use msgs::JointState;
 use ros2_client::{Node, ParameterValue, Subscription};
-use sim_core::TickOutput;
+use sim_core::{LinkTorques, SimState};
 use sim_loop::{SwitchEvent, TickIo, Waited};
 use tracing::{info, warn};
 
@@ -26,7 +26,9 @@ pub(super) struct NodeIo<'a, S> {
     pub(super) shared: &'a Shared,
     pub(super) node: &'a Node,
     pub(super) diag_events: &'a smol::channel::Sender<()>,
-    pub(super) joint: &'static str,
+    pub(super) joints: &'static [&'static str],
+    /// The links an `/impulse` can push (its frame_id).
+    pub(super) links: &'static [&'static str],
     pub(super) limits: Limits,
     pub(super) max_torque_nm: f64,
     pub(super) seeds: &'a Seeds,
@@ -43,7 +45,7 @@ pub(super) struct NodeIo<'a, S> {
 }
 
 impl<S: CommandStream> TickIo for NodeIo<'_, S> {
-    fn on_switch(&mut self, ev: &SwitchEvent, state: &TickOutput) {
+    fn on_switch(&mut self, ev: &SwitchEvent, state: &SimState) {
         inc(&self.shared.stats.switches);
         info!(
             "active controller: '{}' -> '{}'{} at t = {:.6} s",
@@ -76,15 +78,15 @@ impl<S: CommandStream> TickIo for NodeIo<'_, S> {
         let _ = self.diag_events.try_send(());
     }
 
-    fn publish_state(&mut self, state: &TickOutput, _stamp_ns: i64) {
-        publish_state(self.ep, self.shared, self.joint, state);
+    fn publish_state(&mut self, state: &SimState, _stamp_ns: i64) {
+        publish_state(self.ep, self.shared, self.joints, state);
         self.published = Some(Instant::now());
     }
 
     fn offer_commands(
         &mut self,
         supervisor: &mut Supervisor,
-        state: &TickOutput,
+        state: &SimState,
         _stamp_ns: i64,
     ) -> Waited {
         let waited = self.wait_for_command(supervisor, state);
@@ -94,7 +96,7 @@ impl<S: CommandStream> TickIo for NodeIo<'_, S> {
         waited
     }
 
-    fn topic_impulse_nm(&mut self, _state: &TickOutput, stamp_ns: i64) -> [f64; 3] {
+    fn topic_impulse_nm(&mut self, _state: &SimState, stamp_ns: i64) -> LinkTorques {
         self.take_impulses(stamp_ns)
     }
 

@@ -1,4 +1,4 @@
-//! The ROS 2 adapter of the sim: wires the ODE [`Scenario`], the
+//! The ROS 2 adapter of the sim: wires the ODE scenario ([`sim_core::Sim`]), the
 //! [`Supervisor`] and the fixed-grid clock to DDS topics, parameters and
 //! services. Everything that decides *what* to apply lives in the pure modules,
 //! and the order of a tick is `sim_loop`'s [`TickCore::tick`] (the same for
@@ -30,7 +30,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context as _};
 use msgs::{JointState, Time};
 use ros2_client::{Node, NodeName, NodeOptions, Subscription};
-use sim_core::Scenario;
+use sim_core::Sim as SimWorld;
 use sim_loop::{TickCore, TickReport, Waited};
 use tracing::{error, info, warn};
 
@@ -122,7 +122,7 @@ struct Sim {
     /// The scenario, the supervisor and the last state, run one tick at a
     /// time by the sequence every caller shares.
     core: TickCore,
-    joint: &'static str,
+    joints: &'static [&'static str],
     shared: Arc<Shared>,
     ep: Endpoints,
     node: Node,
@@ -137,8 +137,9 @@ struct Sim {
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
 pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
-    let scenario = Scenario::new(&cfg.scenario).context("scenario")?;
-    let joint = scenario.joint_name();
+    let scenario = SimWorld::new(&cfg.scenario).context("scenario")?;
+    let joints = scenario.joint_names();
+    let plant = scenario.as_single().map(|s| s.plant());
 
     let shutdown = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -168,11 +169,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     });
 
     let ctx = msgs::ros_context().context("ROS context")?;
-    let opts = params::declare(
-        NodeOptions::new().enable_rosout(true),
-        &cfg,
-        scenario.plant(),
-    );
+    let opts = params::declare(NodeOptions::new().enable_rosout(true), &cfg, plant);
     let opts = params::handle_sets(opts, &shared);
     let mut node = ctx
         .new_node(
@@ -190,7 +187,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     let (ctl_tx, ctl_rx) = smol::channel::bounded::<ControlRequest>(16);
     start_services(&mut node, &cfg.node_name, ctl_tx)?;
     let (diag_tx, diag_rx) = smol::channel::bounded::<()>(16);
-    diagnostics::start_diagnostics(&mut node, &cfg, joint, Arc::clone(&shared), diag_rx)?;
+    diagnostics::start_diagnostics(&mut node, &cfg, joints, Arc::clone(&shared), diag_rx)?;
 
     msgs::context::spawn_spinner(&mut node)?;
     shared.started.store(true, Ordering::Release);
@@ -213,7 +210,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     let mut sim = Sim {
         cfg,
         core,
-        joint,
+        joints,
         shared,
         ep,
         node,
@@ -225,17 +222,20 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         seeds: intake::Seeds::default(),
     };
     info!(
-        "sim '{}' (instance '{}') up: {} scenario, joint '{}', {} mode at {} Hz, {} substeps, active '{}'",
+        "sim '{}' (instance '{}') up: {} scenario, joints '{}', {} mode at {} Hz, {} substeps, active '{}'",
         sim.cfg.node_name,
         sim.shared.other_sims.instance(),
         sim.cfg.scenario_kind.name(),
-        joint,
+        joints.join(","),
         sim.cfg.mode.name(),
         sim.cfg.rate_hz,
         sim.cfg.substeps,
         sim.cfg.active
     );
-    info!("plant: {:?}", sim.core.scenario().plant());
+    match plant {
+        Some(p) => info!("plant: {p:?}"),
+        None => info!("plant: {:?}", sim.cfg.scenario),
+    }
     publish_active(&sim.ep, sim.core.supervisor().active());
     let result = sim.run_loop(&ctl_rx, &commands);
     sim.write_log()?;
@@ -357,7 +357,8 @@ impl Sim {
             shared: &self.shared,
             node: &self.node,
             diag_events: &self.diag_events,
-            joint: self.joint,
+            joints: self.joints,
+            links: self.core.scenario().link_names(),
             limits: self.limits,
             max_torque_nm: self.cfg.max_torque_nm,
             seeds: &self.seeds,

@@ -18,7 +18,7 @@ use crate::params::{Apply, FallbackKind, TABLE};
 pub(super) fn declare(
     mut opts: NodeOptions,
     cfg: &SimConfig,
-    plant: sim_core::Plant,
+    plant: Option<sim_core::Plant>,
 ) -> NodeOptions {
     for (spec, value) in cfg.declared_values(plant) {
         opts = opts.declare_parameter_with_descriptor(value, spec.descriptor());

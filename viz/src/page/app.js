@@ -144,7 +144,7 @@ function push(sign) {
   }
   const nm = sign * Math.abs(parseFloat($("push-nm").value) || 0);
   const payload = new TextEncoder().encode(JSON.stringify({
-    header: { frame_id: "viz_page" }, wrench: { torque: { x: 0, y: nm, z: 0 } } }));
+    header: { frame_id: "world" }, wrench: { torque: { x: 0, y: nm, z: 0 } } }));
   const frame = new Uint8Array(5 + payload.length);
   frame[0] = 1;  // client message data
   new DataView(frame.buffer).setUint32(1, IMPULSE_CHANNEL_ID, true);

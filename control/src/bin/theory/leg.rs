@@ -1,40 +1,11 @@
-//! `--scenario leg`: the scenario choice of `theory` (the stack's scenarios plus the leg, which
-//! only `theory` offers while the nodes run one joint) and the leg's law parameters.
-
-use clap::ValueEnum;
+//! `--scenario leg`: the leg's law parameters from `--leg-geometry` and `--gravity`.
 
 use control::law::JointsParams;
 use control::leg::LegGeometry;
-use control::model::{ScenarioKind, STANDARD_GRAVITY_M_S2};
+use control::model::STANDARD_GRAVITY_M_S2;
 
 use super::print::g;
 use super::PredictArgs;
-
-/// `--scenario`: one of the stack's scenarios, or the leg (which only `theory` offers).
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum TheoryScenario {
-    /// `ankle` or `falling_body`.
-    Stack(ScenarioKind),
-    /// The two-link leg.
-    Leg,
-}
-
-impl ValueEnum for TheoryScenario {
-    fn value_variants<'a>() -> &'a [Self] {
-        &[
-            TheoryScenario::Stack(ScenarioKind::Ankle),
-            TheoryScenario::Stack(ScenarioKind::FallingBody),
-            TheoryScenario::Leg,
-        ]
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(match self {
-            TheoryScenario::Stack(k) => k.name(),
-            TheoryScenario::Leg => control::leg::PLANT_NAME,
-        }))
-    }
-}
 
 /// The leg's law parameters and header text for `--scenario leg`.
 pub fn leg_params(a: &PredictArgs) -> Result<(JointsParams, String), String> {
