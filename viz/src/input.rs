@@ -168,12 +168,18 @@ mod tests {
         assert_eq!(m.header.stamp, Time::ZERO);
         assert_eq!(m.header.frame_id, DEFAULT_FRAME_ID);
         let m = impulse(
-            br#"{"header":{"frame_id":"page","stamp":{"sec":1,"nanosec":2}},"wrench":{"torque":{"x":0,"y":-1,"z":0}}}"#,
+            br#"{"header":{"frame_id":"lower","stamp":{"sec":1,"nanosec":2}},"wrench":{"torque":{"x":0,"y":-1,"z":0}}}"#,
             10.0,
         )
         .unwrap();
-        assert_eq!(m.header.frame_id, "page");
+        assert_eq!(m.header.frame_id, "lower");
         assert_eq!(m.header.stamp, Time::ZERO);
+        // A frame that is no scenario's link is refused here, as the sim would.
+        assert!(impulse(
+            br#"{"header":{"frame_id":"page"},"wrench":{"torque":{"y":1}}}"#,
+            10.0
+        )
+        .is_err());
     }
 
     #[test]
