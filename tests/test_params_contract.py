@@ -18,11 +18,11 @@ from harness import binary, diag_status, diag_values, level, wait_until
 # The run-time parameters of the README's contract tables; all others are read-only.
 SIM_RUNTIME = {"active_controller", "fallback", "fallback_damping", "failover", "command_timeout_ticks"}
 CTL_RUNTIME = {"k", "q", "r", "s", "servo_max_torque_nm", "target_rad", "torque_limit_nm",
-               "mass_kg", "length_m", "gravity", "b"}
+               "design_model", "design_substeps", "mass_kg", "length_m", "gravity", "b"}
 # A unit each of these descriptions must name.
 SIM_UNITS = {"rate_hz": "Hz", "command_timeout_ticks": "ticks", "max_torque_nm": "N·m",
              "fallback_damping": "N·m·s/rad", "command_deadline_ms": "ms", "mass_kg": "kg"}
-CTL_UNITS = {"period_s": "s", "target_rad": "rad", "torque_limit_nm": "N·m"}
+CTL_UNITS = {"period_s": "s", "target_rad": "rad", "torque_limit_nm": "N·m", "design_substeps": "steps"}
 BUILTIN = {"use_sim_time"}
 BATCH = 3  # small describe replies: independent of the large-reply transport fix
 
@@ -100,6 +100,8 @@ def test_controller_parameters_are_described(stack, ros):
     d = check_descriptors(ros, "/lqr", CTL_RUNTIME, CTL_UNITS)
     assert d["period_s"].read_only and d["law"].read_only
     assert "lqr" in d["law"].additional_constraints
+    assert d["scenario"].read_only and "leg" in d["scenario"].additional_constraints
+    assert "ode" in d["design_model"].additional_constraints
 
 
 def test_all_sim_parameters_are_described_in_one_request(stack, ros):

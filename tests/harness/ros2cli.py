@@ -85,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("values", nargs="?", default="{}")
     im = sub.add_parser("impulse")
     im.add_argument("torque", type=float, help="N·m about the joint axis (+y), for one tick")
+    im.add_argument("--link", default="world",
+                    help="the body pushed (header.frame_id): sphere, leg, lower, upper; world = the top one")
     args = ap.parse_args(argv)
 
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
@@ -139,10 +141,10 @@ def main(argv: list[str] | None = None) -> int:
                 print("no subscriber on /impulse (is sim_node running on this ROS_DOMAIN_ID?)", file=sys.stderr)
                 return 1
             time.sleep(0.5)  # let the sim's reader match us too, not only we it
-            if not ros.impulse((0.0, args.torque, 0.0)):
+            if not ros.impulse((0.0, args.torque, 0.0), frame_id=args.link):
                 print("impulse published but not acknowledged by every subscriber within 5 s", file=sys.stderr)
                 return 1
-            print(f"impulse {args.torque} N·m about +y published and acknowledged")
+            print(f"impulse {args.torque} N·m about +y on '{args.link}' published and acknowledged")
         return 0
     except (TimeoutError, KeyboardInterrupt) as e:
         print(f"ros2: {e}", file=sys.stderr)
