@@ -136,6 +136,53 @@ impl<'de> Deserialize<'de> for Joints {
     }
 }
 
+/// Why a list of joint names is not a model's joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum NameMismatch {
+    /// Another number of names than the model's joints.
+    #[error("{got} joint names for {expected} joints")]
+    Count {
+        /// The model's joint count.
+        expected: usize,
+        /// The count given.
+        got: usize,
+    },
+    /// A name the model does not have, or one given twice.
+    #[error("joint name {index} is not one of the model's joints, or repeats one")]
+    Unknown {
+        /// Its position in the list given.
+        index: usize,
+    },
+}
+
+/// Match `given` names (a message's, in its order) to the `model`'s joints: `slot[k]` is the
+/// model's index of `given[k]`. `given` must name each of the model's joints exactly once, in
+/// any order. Allocation-free (the node calls it per message).
+pub fn match_names<G: AsRef<str>, M: AsRef<str>>(
+    given: &[G],
+    model: &[M],
+) -> Result<[usize; MAX_JOINTS], NameMismatch> {
+    let n = model.len();
+    if given.len() != n || n > MAX_JOINTS {
+        return Err(NameMismatch::Count {
+            expected: n,
+            got: given.len(),
+        });
+    }
+    let mut slot = [0usize; MAX_JOINTS];
+    let mut seen = [false; MAX_JOINTS];
+    for (k, name) in given.iter().enumerate() {
+        match model.iter().position(|m| m.as_ref() == name.as_ref()) {
+            Some(i) if !seen[i] => {
+                seen[i] = true;
+                slot[k] = i;
+            }
+            _ => return Err(NameMismatch::Unknown { index: k }),
+        }
+    }
+    Ok(slot)
+}
+
 /// A measured state of all joints.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct JointsState {
@@ -204,5 +251,27 @@ mod tests {
         a[0] = 1.0;
         a[1] = -2.0;
         assert_eq!(a, j);
+    }
+
+    #[test]
+    fn names_match_in_any_order_once_each() {
+        let model = ["ankle", "hip"];
+        assert_eq!(match_names(&["hip", "ankle"], &model).unwrap()[..2], [1, 0]);
+        assert_eq!(match_names(&["ankle", "hip"], &model).unwrap()[..2], [0, 1]);
+        assert_eq!(
+            match_names(&["ankle"], &model),
+            Err(NameMismatch::Count {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(
+            match_names(&["ankle", "ankle"], &model),
+            Err(NameMismatch::Unknown { index: 1 })
+        );
+        assert_eq!(
+            match_names(&["knee", "hip"], &model),
+            Err(NameMismatch::Unknown { index: 0 })
+        );
     }
 }

@@ -17,7 +17,7 @@ pub mod mechanical;
 pub mod model;
 pub mod theory;
 
-pub use joints::{Joints, JointsCommand, JointsState, MAX_JOINTS};
+pub use joints::{match_names, Joints, JointsCommand, JointsState, NameMismatch, MAX_JOINTS};
 pub use law::{build, Command, ControlError, Controller, Law, LawParams, State};
 pub use law::{build_joints, JointsParams};
 pub use lqr::{dlqr, Lqr, LqrError};

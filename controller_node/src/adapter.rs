@@ -9,7 +9,7 @@
 //! are exactly that set (in any order); its values are put into the model's
 //! order by name, and the command names every joint in the model's order.
 
-use control::{Joints, JointsCommand, JointsState, MAX_JOINTS};
+use control::{match_names, Joints, JointsCommand, JointsState, NameMismatch, MAX_JOINTS};
 use msgs::{Header, JointState};
 
 /// Why an incoming state was not answered.
@@ -77,29 +77,14 @@ pub fn state_from_msg(
     if msg.name.len() != n || msg.position.len() != n || msg.velocity.len() != n {
         return Err(StateReject::BadLength);
     }
-    let mut slot = [0usize; MAX_JOINTS];
-    match &model.names {
-        Some(names) => {
-            let mut seen = [false; MAX_JOINTS];
-            for (k, name) in msg.name.iter().enumerate() {
-                match names.iter().position(|m| m == name) {
-                    Some(i) if !seen[i] => {
-                        seen[i] = true;
-                        slot[k] = i;
-                    }
-                    _ => return Err(StateReject::WrongJoint),
-                }
-            }
-        }
-        None => {
-            for (k, name) in msg.name.iter().enumerate() {
-                if msg.name[..k].contains(name) {
-                    return Err(StateReject::WrongJoint);
-                }
-                slot[k] = k;
-            }
-        }
-    }
+    let slot = match &model.names {
+        Some(names) => match_names(&msg.name, names).map_err(|e| match e {
+            NameMismatch::Count { .. } => StateReject::BadLength,
+            NameMismatch::Unknown { .. } => StateReject::WrongJoint,
+        })?,
+        // Learning: any names, each once, become the model's in this order.
+        None => match_names(&msg.name, &msg.name).map_err(|_| StateReject::WrongJoint)?,
+    };
     let finite = msg
         .position
         .iter()

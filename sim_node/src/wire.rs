@@ -12,7 +12,7 @@ mod decode;
 
 pub use decode::{DecodeLimits, JointStateSeed, Overflow, OverflowCell, WrenchStampedSeed};
 
-use control::{Joints, JointsCommand, MAX_JOINTS};
+use control::{match_names, Joints, JointsCommand, NameMismatch};
 use msgs::{JointState, WrenchStamped};
 
 use crate::stats::Reject;
@@ -113,21 +113,14 @@ pub fn validate_command<'a>(
         return Err(Reject::WrongStamp);
     }
     let n = joints.len();
-    if n == 0 || n > MAX_JOINTS || msg.name.len() != n || !msg.position.is_empty() {
+    if !msg.position.is_empty() {
         return Err(Reject::BadLength);
     }
     // slot[k]: the sim's index of the message's k-th name.
-    let mut slot = [0usize; MAX_JOINTS];
-    let mut seen = [false; MAX_JOINTS];
-    for (k, name) in msg.name.iter().enumerate() {
-        match joints.iter().position(|j| j == name) {
-            Some(i) if !seen[i] => {
-                seen[i] = true;
-                slot[k] = i;
-            }
-            _ => return Err(Reject::WrongJoint),
-        }
-    }
+    let slot = match_names(&msg.name, joints).map_err(|e| match e {
+        NameMismatch::Count { .. } => Reject::BadLength,
+        NameMismatch::Unknown { .. } => Reject::WrongJoint,
+    })?;
     let ordered = |values: &[f64], max: f64, non_negative: bool| -> Result<Joints, Reject> {
         let mut out = Joints::filled(n, 0.0).map_err(|_| Reject::BadLength)?;
         for (k, v) in values.iter().enumerate() {
