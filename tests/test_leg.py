@@ -199,3 +199,13 @@ def test_leg_lockstep_is_bit_identical_across_runs(stack, ros_factory):
     assert len(a) >= round(3.0 / PERIOD) - 1, len(a)
     assert a == b, "the two lockstep runs differ"
     assert max(abs(x[0][1]) for x in a) > 1e-4, "the impulse moved the hip"
+
+
+def test_a_controller_for_another_joint_set_refuses_the_legs_states(stack, ros):
+    """A one-joint controller (the ankle model) on the leg's domain answers
+    none of its two-joint states: they are counted and logged, not answered."""
+    one = stack.controller("lqr", "--name", "one_joint")
+    _, cmds, _ = leg_loop(stack, ros, "lqr", ["lqr"])
+    time.sleep(2.0)
+    assert not [m for m in cmds.msgs() if controller_of(m) == "one_joint"]
+    assert "state rejected (BadLength)" in one.output(), one.output()[-2000:]
