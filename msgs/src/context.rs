@@ -67,29 +67,46 @@ pub fn domain_id_from_env() -> Result<u16, ContextError> {
 }
 
 /// Environment variable: the DDS participant lease our nodes announce, in seconds (unset or
-/// empty: RustDDS's 50 s). The SPDP announcement period is a quarter of it, so a peer notices a
-/// dead node within about the lease (plus its own 2 s check) while one or two lost announcements
-/// do not end the lease.
+/// empty: [`DEFAULT_LEASE_S`]). The SPDP announcement period is a quarter of it
+/// ([`announcement_period`]), so a peer notices a dead node within about the lease (plus its
+/// own lease check, every 2 s in RustDDS) while up to three lost announcements in a row do not
+/// end the lease.
 pub const LEASE_ENV: &str = "STACK_DDS_LEASE_S";
+
+/// The lease announced when `STACK_DDS_LEASE_S` is unset, in seconds: a node that died or lost
+/// its link is dropped from its peers' discovery in 6–8 s on a LAN.
+///
+/// Defaults elsewhere: RustDDS 50 s (announced every 10 s), Fast DDS 20 s (every 3 s), Cyclone
+/// DDS 10 s. Ours is shorter because the stack recovers from a lease expiry (rediscovery
+/// re-matches the endpoints) and the graph (`ros2 node list`, the sim's view of who is there)
+/// should stop showing a dead controller within seconds; it is not shorter still because every
+/// expiry costs a rediscovery, and a process stalled for a lease (a loaded host, a debugger)
+/// is then dropped too. Announcements every 1.5 s cost one ~0.3 kB multicast datagram per node.
+pub const DEFAULT_LEASE_S: f64 = 6.0;
 
 /// The shortest lease accepted (four announcements of 0.25 s).
 pub const MIN_LEASE_S: f64 = 1.0;
 /// The longest lease accepted (one day; DDS allows longer, nothing here needs it).
 pub const MAX_LEASE_S: f64 = 86_400.0;
 
-/// Parse a `STACK_DDS_LEASE_S` value (`None` or empty → RustDDS's default).
-pub fn parse_lease(value: Option<&str>) -> Result<Option<std::time::Duration>, ContextError> {
-    let Some(raw) = value else { return Ok(None) };
+/// Parse a `STACK_DDS_LEASE_S` value (`None` or empty → [`DEFAULT_LEASE_S`]).
+pub fn parse_lease(value: Option<&str>) -> Result<std::time::Duration, ContextError> {
+    let raw = value.unwrap_or_default();
     let trimmed = raw.trim();
     if trimmed.is_empty() {
-        return Ok(None);
+        return Ok(std::time::Duration::from_secs_f64(DEFAULT_LEASE_S));
     }
     match trimmed.parse::<f64>() {
         Ok(s) if (MIN_LEASE_S..=MAX_LEASE_S).contains(&s) => {
-            Ok(Some(std::time::Duration::from_secs_f64(s)))
+            Ok(std::time::Duration::from_secs_f64(s))
         }
         _ => Err(ContextError::BadLease(raw.to_string())),
     }
+}
+
+/// The SPDP announcement period for a lease: a quarter of it.
+pub fn announcement_period(lease: std::time::Duration) -> std::time::Duration {
+    lease / 4
 }
 
 /// The largest serialized user sample, in bytes, that our nodes' DDS readers
@@ -111,13 +128,10 @@ pub fn ros_context_for_domain(domain: u16) -> Result<Context, ContextError> {
         return Err(ContextError::OutOfRange(i64::from(domain)));
     }
     let lease = parse_lease(std::env::var(LEASE_ENV).ok().as_deref())?;
-    let mut builder = rustdds::DomainParticipantBuilder::new(domain)
+    rustdds::DomainParticipantBuilder::new(domain)
         .user_traffic_multicast(false)
-        .max_sample_size(Some(MAX_SAMPLE_BYTES));
-    if let Some(lease) = lease {
-        builder = builder.participant_lease(lease, lease / 4);
-    }
-    builder
+        .max_sample_size(Some(MAX_SAMPLE_BYTES))
+        .participant_lease(lease, announcement_period(lease))
         .build()
         .map_err(ros2_client::CreateError::from)
         .and_then(Context::from_domain_participant)
@@ -185,15 +199,20 @@ mod tests {
 
     #[test]
     fn parses_leases() {
-        assert_eq!(parse_lease(None).unwrap(), None);
-        assert_eq!(parse_lease(Some(" ")).unwrap(), None);
+        let default = std::time::Duration::from_secs_f64(DEFAULT_LEASE_S);
+        assert_eq!(parse_lease(None).unwrap(), default);
+        assert_eq!(parse_lease(Some(" ")).unwrap(), default);
         assert_eq!(
             parse_lease(Some("3")).unwrap(),
-            Some(std::time::Duration::from_secs(3))
+            std::time::Duration::from_secs(3)
         );
         assert_eq!(
             parse_lease(Some("2.5")).unwrap(),
-            Some(std::time::Duration::from_millis(2500))
+            std::time::Duration::from_millis(2500)
+        );
+        assert_eq!(
+            announcement_period(default),
+            std::time::Duration::from_millis(1500)
         );
         for bad in ["0.5", "0", "-3", "NaN", "inf", "1e9", "abc"] {
             assert!(
