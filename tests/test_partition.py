@@ -61,7 +61,7 @@ DEFAULT_LEASE_S = 6.0  # msgs::context::DEFAULT_LEASE_S (STACK_DDS_LEASE_S unset
 ACCEPT_WITHIN_S = 2.0  # after the link returns
 BEHIND_FAST_DDS_S = 1.0  # after the rclpy observer beside the sim hears lqr
 STALE_AFTER_S = 0.5  # a command answering a state older than this is stale
-SWITCH_FRESH_S = 2.0  # the sim switches only to a controller heard within this
+SWITCH_FRESH_S = 0.5  # the sim switches only to a controller heard within this (sim_node SWITCH_RECENT_S)
 
 
 @dataclass

@@ -136,7 +136,7 @@ def test_closed_loop_across_hosts_failover_and_recovery(lab):
     wd = diag(obs, "watchdog")[2]
     assert wd.get("lost_controller") == "lqr" and int(wd.get("lost_events", 0)) >= 1, wd
 
-    time.sleep(2.5)  # lqr now silent > 2 s from the sim's point of view
+    time.sleep(2.5)  # lqr now silent for longer than the switch window (0.5 s) and the watchdog
     run = Run(obs)
     after = [s for s in run.sources() if s[0] > t_cut]
     # Between the last tick lqr set and the first tick gains set there are only

@@ -135,6 +135,9 @@ struct Sim {
     seeds: intake::Seeds,
 }
 
+/// How recently a controller must have been heard for a switch to it (s).
+pub const SWITCH_RECENT_S: f64 = 0.5;
+
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
 pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     let scenario = SimWorld::new(&cfg.scenario).context("scenario")?;
@@ -146,8 +149,12 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
     }
 
-    // A controller counts as alive for a switch if heard within the last 2 s.
-    let recent_ticks = (cfg.rate_hz * 2.0).ceil().max(10.0) as u64;
+    // A controller counts as alive for a switch if heard within the last
+    // 0.5 s (at least 10 ticks). A hot-standby controller is heard every
+    // tick; a longer window would accept a switch to one that has just gone
+    // silent (a cable pulled a second ago), which the watchdog then declares
+    // lost three ticks later, handing control straight back to the failover.
+    let recent_ticks = (cfg.rate_hz * SWITCH_RECENT_S).ceil().max(10.0) as u64;
     let gate = SwitchGate::new(recent_ticks);
     let shared = Arc::new(Shared {
         stats: Stats::default(),
