@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Install what the stack needs on a fresh Debian machine, idempotently:
-#   - Debian: libode-dev (ODE 0.16.2, double precision), pkg-config, python3-venv
+#   - Debian: libode-dev (ODE 0.16.2, double precision), pkg-config, python3-venv, and the
+#     tools of the tests and the bench (iproute2, chromium, cyclonedds-tools for ddsperf)
 #   - .venv/ : rclpy (ROS 2 Kilted, Fast DDS) and the test/reference packages
 #   - the release build of every binary in the workspace
 # Says what it installs; skips what is already there.
@@ -16,6 +17,7 @@ command -v cc >/dev/null || need_apt+=(gcc)
 python3 -c "import ensurepip, venv" 2>/dev/null || need_apt+=(python3-venv)
 command -v ip >/dev/null || need_apt+=(iproute2)
 command -v chromium >/dev/null || need_apt+=(chromium)  # the live page's browser test (tests/test_viz.py)
+command -v ddsperf >/dev/null || need_apt+=(cyclonedds-tools)  # bench's Cyclone DDS peer (ddsperf ping/pong)
 if [ ${#need_apt[@]} -gt 0 ]; then
   say "installing Debian packages: ${need_apt[*]}"
   SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"

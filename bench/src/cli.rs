@@ -42,7 +42,8 @@ pub struct Cli {
     /// The sim's tick-thread timer slack, ns (sim_node's --timer-slack-ns; its default is 1).
     #[arg(long)]
     pub timer_slack_ns: Option<u64>,
-    /// Run only these sections (comma list of: ode, inproc, 30, 1k, search, max, lockstep, viz).
+    /// Run only these sections (comma list of: ode, inproc, 30, 1k, peers, search, max,
+    /// lockstep, viz).
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Override the measured length of every real-time segment, s.
@@ -51,6 +52,9 @@ pub struct Cli {
     /// Skip the rclpy controller (Rust only; no ratio).
     #[arg(long)]
     pub no_rclpy: bool,
+    /// Internal: be the echo side of the UDP ping-pong peer (the bench starts itself so).
+    #[arg(long, hide = true)]
+    pub udp_echo: bool,
 }
 
 /// How long each part runs.
@@ -166,4 +170,62 @@ pub fn bin_dir(cli: &Cli) -> PathBuf {
         .filter(|d| d.join("sim_node").is_file() && d.join("controller_node").is_file())
         .unwrap_or_else(|| repo_root().join("target").join("release"));
     flag_env_default(&cli.bin_dir, "STACK_BIN_DIR", fallback)
+}
+
+/// Where a Python with rclpy may be, in order: `--python`, `$STACK_PYTHON`, the `.venv` that
+/// `launch_scripts/setup.sh` creates in the workspace this bench was built from, the `.venv` of
+/// the checkout around the executable (`<repo>/target/release/bench`), and `./.venv`.
+pub fn python_candidates(cli: &Cli) -> Vec<PathBuf> {
+    let venv = |root: &Path| root.join(".venv").join("bin").join("python");
+    let mut v: Vec<PathBuf> = Vec::new();
+    if let Some(p) = &cli.python {
+        v.push(p.clone());
+    }
+    if let Some(p) = std::env::var_os("STACK_PYTHON").filter(|p| !p.is_empty()) {
+        v.push(PathBuf::from(p));
+    }
+    v.push(venv(&repo_root()));
+    if let Some(root) = std::env::current_exe()
+        .ok()
+        .as_deref()
+        .and_then(Path::parent)
+        .and_then(Path::parent)
+        .and_then(Path::parent)
+    {
+        v.push(venv(root));
+    }
+    v.push(venv(Path::new(".")));
+    v.dedup();
+    v
+}
+
+/// The first of [`python_candidates`] that imports rclpy, or one line saying what was tried and
+/// how to get one.
+pub fn find_python(cli: &Cli) -> Result<PathBuf, String> {
+    let tried = python_candidates(cli);
+    // An explicit choice is the only one tried: a wrong `--python` is not silently replaced.
+    let explicit = cli.python.is_some();
+    for p in tried.iter().take(if explicit { 1 } else { tried.len() }) {
+        let imports = p.is_file()
+            && std::process::Command::new(p)
+                .args(["-c", "import rclpy"])
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+        if imports {
+            return Ok(p.clone());
+        }
+    }
+    let shown: Vec<String> = tried
+        .iter()
+        .take(if explicit { 1 } else { tried.len() })
+        .map(|p| p.display().to_string())
+        .collect();
+    Err(format!(
+        "no Python with rclpy (tried {}): run launch_scripts/setup.sh (it creates .venv), or pass \
+         --python PATH / set STACK_PYTHON",
+        shown.join(", ")
+    ))
 }

@@ -12,13 +12,16 @@
 //! 4. lockstep ticks/s across processes and in-process (no DDS, [`inproc`]);
 //! 5. ODE cost per control tick at 1/10/33 substeps ([`inproc`]);
 //! 6. RSS and CPU% of `sim_node` and the controller (from `/proc`);
-//! 7. the live view's delay, a state on DDS → its `viz` WebSocket frame ([`viz`]).
+//! 7. the live view's delay, a state on DDS → its `viz` WebSocket frame ([`viz`]);
+//! 8. the peers of our 1 kHz round trip in the same run: Cyclone DDS `ddsperf` ping/pong and a
+//!    raw UDP ping-pong between two processes ([`peers`]).
 //!
 //! Module map: [`cli`] (flags, durations), [`procs`] (child processes: own process group, killed
 //! on drop / SIGINT / parent death), [`diag`] (a `/diagnostics` listener, for overrun counts
 //! after warm-up), [`logs`] (parsing the latency CSV and log lines), [`stats`] (percentiles),
 //! [`dds`] (one segment / one lockstep run), [`plan`] (the whole run, alternation, rate search),
-//! [`report`] (JSON, table, README section), [`viz`] (the live view's segment).
+//! [`report`] (JSON, table, README section), [`viz`] (the live view's segment), [`peers`]
+//! (ddsperf, UDP).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -27,6 +30,7 @@ pub mod dds;
 pub mod diag;
 pub mod inproc;
 pub mod logs;
+pub mod peers;
 pub mod plan;
 pub mod procs;
 pub mod report;

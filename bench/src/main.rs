@@ -5,6 +5,13 @@ use clap::Parser;
 
 fn main() {
     let cli = bench::cli::Cli::parse();
+    if cli.udp_echo {
+        if let Err(e) = bench::peers::udp_echo() {
+            eprintln!("bench --udp-echo: error: {e:#}");
+            std::process::exit(1);
+        }
+        return;
+    }
     if let Err(e) = bench::procs::install_signal_handlers() {
         eprintln!("bench: error: {e:#}");
         std::process::exit(1);

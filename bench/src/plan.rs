@@ -1,5 +1,6 @@
 //! The whole run: ODE cost, in-process lockstep, real-time segments at 30 Hz and 1 kHz
-//! (Rust and rclpy alternating, ABBA order across rounds), the max-rate search, segments at the
+//! (Rust and rclpy alternating, ABBA order across rounds), the 1 kHz round trip's peers
+//! (`ddsperf`, raw UDP), the max-rate search, segments at the
 //! Rust max, DDS lockstep; then the JSON, the README section and the printed table.
 //!
 //! A part that fails is recorded in `errors` and the run goes on (the JSON is still written,
@@ -17,6 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::cli::{self, Cli};
 use crate::dds::{self, Ctrl, Env, Segment};
 use crate::inproc;
+use crate::peers::{self, Peer};
 use crate::procs::{self, Sched};
 use crate::report::{self, LockstepSummary, Machine, MaxRate, Probe, Results};
 use crate::viz;
@@ -62,6 +64,23 @@ fn probe_of(s: &Segment) -> Probe {
     }
 }
 
+/// What the `rust` and `rclpy` peers are.
+const RUST_WHAT: &str =
+    "our sim ↔ Rust `controller_node --law gains` (RustDDS, reliable, keep-last-10)";
+const RCLPY_WHAT: &str =
+    "our sim ↔ the rclpy controller (Fast DDS + Python, reliable, keep-last-10)";
+
+fn peer_line(p: &Peer) -> String {
+    match (p.latency_us, &p.skipped) {
+        (_, Some(why)) => format!("peer {}: skipped: {why}", p.peer),
+        (Some(l), None) => format!(
+            "peer {}: round trip p50 {:.0} p99 {:.0} max {:.0} µs, {} samples",
+            p.peer, l.p50, l.p99, l.max, p.samples
+        ),
+        (None, None) => format!("peer {}: no samples", p.peer),
+    }
+}
+
 fn say(line: &str) {
     // Printed with the spinner out of the way (suspend also prints when the spinner is hidden).
     bar().suspend(|| eprintln!("bench: {line}"));
@@ -100,11 +119,24 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
                 .map_or_else(|| PathBuf::from("README.md"), |p| p.join("README.md"))
         })
     });
-    let python = cli::flag_env_default(
-        &cli.python,
-        "STACK_PYTHON",
-        repo.join(".venv").join("bin").join("python"),
-    );
+    let mut skipped: Vec<String> = Vec::new();
+    // Without a Python with rclpy the run goes on with the Rust controller, saying so once.
+    let python = if cli.no_rclpy {
+        Err("--no-rclpy".to_owned())
+    } else {
+        cli::find_python(cli)
+    };
+    let rclpy_skip = python.as_ref().err().cloned();
+    if let Some(why) = rclpy_skip.as_ref().filter(|_| !cli.no_rclpy) {
+        say(&format!("skipping the rclpy controller: {why}"));
+        skipped.push(format!("rclpy controller: {why}"));
+    }
+    let python = python.unwrap_or_else(|_| {
+        cli::python_candidates(cli)
+            .into_iter()
+            .next()
+            .unwrap_or_default()
+    });
     let bin_dir = cli::bin_dir(cli);
     let log_dir = cli
         .log_dir
@@ -123,7 +155,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         log_dir.clone(),
         sched,
     )?;
-    let ctrls: Vec<Ctrl> = if cli.no_rclpy {
+    let ctrls: Vec<Ctrl> = if rclpy_skip.is_some() {
         vec![Ctrl::Rust]
     } else {
         vec![Ctrl::Rust, Ctrl::Rclpy]
@@ -228,6 +260,28 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
             &mut segs,
             &mut soft,
         )?;
+    }
+
+    // The peers of the 1 kHz round trip, as long as the 1 kHz segments together.
+    let mut peer_runs: Vec<Peer> = Vec::new();
+    if cli.wants("peers") {
+        let measure_s = d.seg_1k_s * f64::from(d.rounds_1k);
+        step("peer: Cyclone DDS ddsperf ping/pong at 1 kHz");
+        match peers::run_ddsperf(&mut env, d.warmup_s, measure_s) {
+            Ok(p) => {
+                say(&peer_line(&p));
+                peer_runs.push(p);
+            }
+            Err(e) => soft("peer ddsperf", e)?,
+        }
+        step("peer: raw UDP ping-pong at 1 kHz");
+        match peers::run_udp(&mut env, 0.5, measure_s) {
+            Ok(p) => {
+                say(&peer_line(&p));
+                peer_runs.push(p);
+            }
+            Err(e) => soft("peer udp", e)?,
+        }
     }
 
     let mut max = MaxRate::default();
@@ -365,6 +419,23 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
             })
             .collect()
     };
+    let mut peer_list: Vec<Peer> = Vec::new();
+    if cli.wants("peers") {
+        let rust = per(Ctrl::Rust);
+        let rclpy = per(Ctrl::Rclpy);
+        let at_1k = |v: &[report::RateResult]| v.iter().find(|r| r.scenario == "1khz").cloned();
+        peer_list.push(match at_1k(&rust) {
+            Some(r) => peers::from_rate_result("rust", RUST_WHAT, &r),
+            None => Peer::skipped("rust", RUST_WHAT, "the 1k section did not run".into()),
+        });
+        peer_list.extend(peer_runs);
+        peer_list.push(match (at_1k(&rclpy), &rclpy_skip) {
+            (Some(r), _) => peers::from_rate_result("rclpy", RCLPY_WHAT, &r),
+            (None, Some(why)) => Peer::skipped("rclpy", RCLPY_WHAT, why.clone()),
+            (None, None) => Peer::skipped("rclpy", RCLPY_WHAT, "the 1k section did not run".into()),
+        });
+        peers::ratios(&mut peer_list);
+    }
     let mut results = Results {
         schema: 1,
         quick: cli.quick,
@@ -392,6 +463,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         ode_us_per_tick: ode,
         resources: BTreeMap::new(),
         viz: viz_results,
+        peers: peer_list,
+        skipped,
         targets: Vec::new(),
         errors,
     };

@@ -271,6 +271,11 @@ pub struct Results {
     pub resources: BTreeMap<String, BTreeMap<String, serde_json::Value>>,
     /// The live view's delay (state on DDS → `viz` WebSocket frame), one entry per rate.
     pub viz: Vec<crate::viz::VizResult>,
+    /// The 1 kHz round trip's peers measured in this run (`rust`, `cyclone_ddsperf`, `udp`,
+    /// `rclpy`), each with Rust's ratio to it.
+    pub peers: Vec<crate::peers::Peer>,
+    /// Parts not run, and why (e.g. no Python with rclpy).
+    pub skipped: Vec<String>,
     /// The performance targets and where this run stands.
     pub targets: Vec<Target>,
     /// Parts that failed (the rest still ran).
@@ -320,7 +325,41 @@ impl Results {
             ""
         };
         let k = self.entry("rust", "1khz").cloned();
-        self.targets = vec![
+        let cyclone = self
+            .peers
+            .iter()
+            .find(|p| p.peer == "cyclone_ddsperf")
+            .cloned();
+        let cyclone_note = cyclone
+            .as_ref()
+            .and_then(|p| p.skipped.clone())
+            .unwrap_or_else(|| "round trips, same run, same rate and ~size".into());
+        let mut targets = vec![
+            Target {
+                name: "rust_vs_cyclone_p50_1khz".into(),
+                goal: "Rust round trip p50 <= 2x Cyclone ddsperf's (1 kHz, same run)".into(),
+                value: cyclone.as_ref().and_then(|p| p.rust_over_p50),
+                met: cyclone
+                    .as_ref()
+                    .and_then(|p| p.rust_over_p50)
+                    .map(|r| r <= 2.0),
+                note: cyclone_note.clone(),
+            },
+            Target {
+                name: "rust_vs_cyclone_p99_1khz".into(),
+                goal: "Rust round trip p99 <= 1.5x Cyclone ddsperf's (1 kHz, same run)".into(),
+                value: cyclone.as_ref().and_then(|p| p.rust_over_p99),
+                met: cyclone
+                    .as_ref()
+                    .and_then(|p| p.rust_over_p99)
+                    .map(|r| r <= 1.5),
+                note: cyclone_note,
+            },
+        ];
+        if cyclone.is_none() {
+            targets.clear();
+        }
+        targets.extend([
             Target {
                 name: "rust_1khz_p99".into(),
                 goal: "Rust at 1 kHz: p99 state->command < 500 us".into(),
@@ -383,7 +422,8 @@ impl Results {
                 met: self.lockstep_ticks_per_s.dds.map(|v| v >= 10_000.0),
                 note: String::new(),
             },
-        ];
+        ]);
+        self.targets = targets;
     }
 }
 
@@ -536,6 +576,7 @@ pub fn markdown(r: &Results) -> String {
         }
         let _ = writeln!(s);
     }
+    crate::peers::markdown(&r.peers, &mut s);
     crate::viz::markdown(&r.viz, &mut s);
     if !r.targets.is_empty() {
         let _ = writeln!(s, "| target | value | met | note |\n|---|---:|---|---|");
@@ -554,6 +595,9 @@ pub fn markdown(r: &Results) -> String {
             );
         }
         let _ = writeln!(s);
+    }
+    for e in &r.skipped {
+        let _ = writeln!(s, "Skipped: {e}\n");
     }
     for e in &r.errors {
         let _ = writeln!(s, "ERROR: {e}\n");
