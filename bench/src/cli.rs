@@ -229,3 +229,28 @@ pub fn find_python(cli: &Cli) -> Result<PathBuf, String> {
         shown.join(", ")
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_explicit_python_without_rclpy_is_refused_in_one_line_naming_it() {
+        let cli = Cli::parse_from(["bench", "--python", "/nonexistent/python"]);
+        assert_eq!(
+            python_candidates(&cli)[0],
+            PathBuf::from("/nonexistent/python")
+        );
+        let why = find_python(&cli).expect_err("no such interpreter");
+        assert!(why.contains("/nonexistent/python"), "{why}");
+        assert!(why.contains("launch_scripts/setup.sh"), "{why}");
+        assert!(!why.contains('\n'), "{why}");
+    }
+
+    #[test]
+    fn the_setup_venv_is_a_candidate() {
+        let cli = Cli::parse_from(["bench"]);
+        let venv = repo_root().join(".venv").join("bin").join("python");
+        assert!(python_candidates(&cli).contains(&venv));
+    }
+}

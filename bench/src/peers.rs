@@ -63,6 +63,10 @@ pub struct Peer {
     pub latency_us: Option<PeerLatency>,
     /// Round trips measured.
     pub samples: u64,
+    /// Share of the round trips asked that are not among `samples`: for our controllers the
+    /// stale ticks (no command within the half-period deadline); for ddsperf the pings
+    /// without a pong in their second; for UDP the pings without an echo within 100 ms.
+    pub unanswered_fraction: Option<f64>,
     /// Rust p50 / this peer's p50 (None for Rust itself or when either is missing).
     pub rust_over_p50: Option<f64>,
     /// Rust p99 / this peer's p99.
@@ -81,6 +85,7 @@ impl Peer {
             quantity: quantity.to_owned(),
             latency_us: None,
             samples: 0,
+            unanswered_fraction: None,
             rust_over_p50: None,
             rust_over_p99: None,
             skipped: None,
@@ -105,6 +110,7 @@ pub fn from_rate_result(peer: &str, what: &str, r: &RateResult) -> Peer {
     );
     p.rate_hz = r.rate_hz;
     p.samples = r.samples;
+    p.unanswered_fraction = Some(r.miss_fraction);
     p.latency_us = (r.samples > 0).then_some(PeerLatency {
         p50: r.latency_us.p50,
         p99: r.latency_us.p99,
@@ -126,6 +132,15 @@ pub fn ratios(peers: &mut [Peer]) {
             p.rust_over_p50 = ratio(r.p50, l.p50);
             p.rust_over_p99 = ratio(r.p99, l.p99);
         }
+    }
+}
+
+/// `part / whole` in 0..=1, rounded to 1e-5 (0 when `whole` is 0).
+fn fraction(part: f64, whole: f64) -> f64 {
+    if whole > 0.0 {
+        ((part / whole).clamp(0.0, 1.0) * 1e5).round() / 1e5
+    } else {
+        0.0
     }
 }
 
@@ -312,6 +327,8 @@ pub fn run_ddsperf(env: &mut Env, warmup_s: f64, measure_s: f64) -> anyhow::Resu
     );
     p.latency_us = Some(lat);
     p.samples = samples;
+    let asked = ivs.len() as f64 * RATE_HZ;
+    p.unanswered_fraction = Some(fraction(asked - samples as f64, asked));
     Ok(p)
 }
 
@@ -423,6 +440,7 @@ pub fn run_udp(env: &mut Env, warmup_s: f64, measure_s: f64) -> anyhow::Result<P
     let l = crate::stats::latency(&mut rtt_ns);
     let us = |ns: f64| (ns / 100.0).round() / 10.0;
     p.samples = rtt_ns.len() as u64;
+    p.unanswered_fraction = Some(fraction(lost as f64, (lost + p.samples) as f64));
     p.latency_us = Some(PeerLatency {
         p50: us(l.p50),
         p99: us(l.p99),
@@ -446,9 +464,11 @@ pub fn markdown(peers: &[Peer], s: &mut String) {
         "Round trip at {RATE_HZ} Hz, ~{SIZE_BYTES} B, reliable, the peers measured in this run, µs \
          (ours: state publish → command received by the sim; `ddsperf` prints half a round \
          trip, doubled here; its p50/p99 are of the mixture of its per-second summaries and it \
-         gives no p99.9).\n\n\
-         | peer | p50 | p99 | p99.9 | max | samples | Rust / peer p50 | Rust / peer p99 | what |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---|"
+         gives no p99.9). Our controllers' percentiles are over the ticks answered within the \
+         half-period deadline (500 µs), ddsperf's over every pong however late: compare the \
+         p99s only when `unanswered` is ~0.\n\n\
+         | peer | p50 | p99 | p99.9 | max | samples | unanswered | Rust / peer p50 | Rust / peer p99 | what |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     );
     let f = |v: Option<f64>| v.map_or_else(|| "—".to_owned(), |x| format!("{x:.0}"));
     let x = |v: Option<f64>| v.map_or_else(|| "—".to_owned(), |x| format!("**{x:.2}×**"));
@@ -457,27 +477,33 @@ pub fn markdown(peers: &[Peer], s: &mut String) {
             (Some(why), _) => {
                 let _ = writeln!(
                     s,
-                    "| {} | — | — | — | — | 0 | — | — | skipped: {why} |",
+                    "| {} | — | — | — | — | 0 | — | — | — | skipped: {why} |",
                     p.peer
                 );
             }
             (None, Some(l)) => {
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     p.peer,
                     f(Some(l.p50)),
                     f(Some(l.p99)),
                     f(l.p999),
                     f(Some(l.max)),
                     p.samples,
+                    p.unanswered_fraction
+                        .map_or_else(|| "—".to_owned(), |u| format!("{:.2}%", 100.0 * u)),
                     x(p.rust_over_p50),
                     x(p.rust_over_p99),
                     p.what
                 );
             }
             (None, None) => {
-                let _ = writeln!(s, "| {} | — | — | — | — | 0 | — | — | no samples |", p.peer);
+                let _ = writeln!(
+                    s,
+                    "| {} | — | — | — | — | 0 | — | — | — | no samples |",
+                    p.peer
+                );
             }
         }
     }
