@@ -349,11 +349,20 @@ impl Results {
                 name: "rust_vs_cyclone_p99_1khz".into(),
                 goal: "Rust round trip p99 <= 1.5x Cyclone ddsperf's (1 kHz, same run)".into(),
                 value: cyclone.as_ref().and_then(|p| p.rust_over_p99),
+                // Our p99 is over the ticks answered in time: it only compares with ddsperf's
+                // (every pong, however late) when hardly any tick went unanswered.
                 met: cyclone
                     .as_ref()
                     .and_then(|p| p.rust_over_p99)
-                    .map(|r| r <= 1.5),
-                note: cyclone_note,
+                    .zip(k.as_ref())
+                    .map(|(r, e)| r <= 1.5 && e.miss_fraction <= P99_COMPARABLE_MISS),
+                note: match k.as_ref() {
+                    Some(e) if e.miss_fraction > P99_COMPARABLE_MISS => format!(
+                        "not comparable: {:.2}% of Rust's ticks unanswered (its p99 excludes them)",
+                        100.0 * e.miss_fraction
+                    ),
+                    _ => cyclone_note,
+                },
             },
         ];
         if cyclone.is_none() {
@@ -426,6 +435,10 @@ impl Results {
         self.targets = targets;
     }
 }
+
+/// Share of unanswered ticks up to which Rust's p99 (over answered ticks) is compared with a
+/// peer's p99 (over all round trips).
+const P99_COMPARABLE_MISS: f64 = 0.001;
 
 fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or_else(|| "—".to_owned(), |x| format!("{x:.0}{unit}"))
