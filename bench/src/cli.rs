@@ -52,6 +52,10 @@ pub struct Cli {
     /// Skip the rclpy controller (Rust only; no ratio).
     #[arg(long)]
     pub no_rclpy: bool,
+    /// The sim's scenario for the DDS runs (`leg`: both joints; the rclpy controller, a
+    /// one-joint law, is skipped). The in-process and ODE sections stay on the ankle.
+    #[arg(long, value_enum, default_value = "ankle")]
+    pub scenario: control::ScenarioKind,
     /// Internal: be the echo side of the UDP ping-pong peer (the bench starts itself so).
     #[arg(long, hide = true)]
     pub udp_echo: bool,

@@ -50,6 +50,8 @@ pub struct Env {
     pub log_dir: PathBuf,
     /// Scheduling of the children.
     pub sched: Sched,
+    /// The scenario of the sim and of the Rust controller's model.
+    pub scenario: control::ScenarioKind,
     seq: u32,
     pid: u32,
 }
@@ -77,6 +79,7 @@ impl Env {
             rclpy_script,
             log_dir,
             sched,
+            scenario: control::ScenarioKind::Ankle,
             seq: 0,
             pid: std::process::id(),
         })
@@ -113,10 +116,12 @@ impl Env {
         dir: &Path,
         args: &[String],
     ) -> anyhow::Result<Child> {
+        let mut args = args.to_vec();
+        args.extend(["--scenario".to_owned(), self.scenario.name().to_owned()]);
         Child::spawn(
             "sim",
             &self.bin_dir.join("sim_node"),
-            args,
+            &args,
             &self.child_env(domain),
             dir,
             self.sched,
@@ -140,6 +145,8 @@ impl Env {
                     ctrl.name(),
                     "--rate-hz",
                     &rate_hz.to_string(),
+                    "--scenario",
+                    self.scenario.name(),
                 ]
                 .map(String::from);
                 let mut c = Child::spawn(

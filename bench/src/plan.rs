@@ -123,6 +123,12 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     // Without a Python with rclpy the run goes on with the Rust controller, saying so once.
     let python = if cli.no_rclpy {
         Err("--no-rclpy".to_owned())
+    } else if cli.scenario.joints() != 1 {
+        Err(format!(
+            "the rclpy controller is a one-joint law; --scenario {} has {} joints",
+            cli.scenario,
+            cli.scenario.joints()
+        ))
     } else {
         cli::find_python(cli)
     };
@@ -155,6 +161,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         log_dir.clone(),
         sched,
     )?;
+    env.scenario = cli.scenario;
     let ctrls: Vec<Ctrl> = if rclpy_skip.is_some() {
         vec![Ctrl::Rust]
     } else {
