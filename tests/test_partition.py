@@ -23,9 +23,7 @@ The default suite runs an outage longer than a short lease (``STACK_DDS_LEASE_S`
 on the controller's link and a 2 s outage on the sim's link. STACK_LONG_TESTS=1
 (or ``-m soak``) adds the whole matrix (2 s and 10 s inside the lease, and longer
 than the default lease, on both links), 10 repetitions of the short outage and
-the memory of sim and controller across 20 outages longer than the lease. A 2 s
-outage inside the lease still fails on either link (README: the known open
-problem); those cases are marked xfail.
+the memory of sim and controller across 20 outages longer than the lease.
 
 Needs root and `ip netns`; skipped with the reason otherwise.
 """
@@ -49,11 +47,6 @@ if _reason:
 
 LONG = os.environ.get("STACK_LONG_TESTS") == "1"
 long_test = [pytest.mark.soak, pytest.mark.skipif(not LONG, reason="long form: STACK_LONG_TESTS=1")]
-# The known open problem (README, "Network outages and the DDS lease"): after a
-# short outage inside the lease lqr is back in the loop only ~3 s after
-# link-up. Reported as XFAIL/XPASS, not skipped.
-short_outage_open = pytest.mark.xfail(
-    reason="open: after a short outage inside the lease lqr is back only after ~3 s", strict=False)
 
 RATE_HZ = 30.0  # the sim's default rate
 TIMEOUT_TICKS = 3
@@ -273,11 +266,11 @@ def lab(request, require_bins):
 # (link, outage s, lease s or None for the default); "over" = longer than the lease.
 DEFAULT_CASES = [
     pytest.param("ctl", 8.0, 2.0, id="ctl-8s-over-2s-lease"),
-    pytest.param("sim", 2.0, None, id="sim-2s", marks=short_outage_open),
+    pytest.param("sim", 2.0, None, id="sim-2s"),
 ]
 LONG_CASES = [
     pytest.param(link, outage_s, lease_s, id=f"{link}-{name}",
-                 marks=long_test + ([short_outage_open] if outage_s == 2.0 else []))
+                 marks=long_test)
     for link in ("ctl", "sim")
     for outage_s, lease_s, name in (
         (2.0, None, "2s"),
@@ -296,7 +289,7 @@ def test_outage_closes_the_loop_again(lab, monkeypatch, link, outage_s, lease_s)
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("link", [pytest.param(x, marks=[*long_test, short_outage_open]) for x in ("ctl", "sim")])
+@pytest.mark.parametrize("link", [pytest.param(x, marks=long_test) for x in ("ctl", "sim")])
 def test_short_outage_ten_times(lab, monkeypatch, link):
     stack, lab = lab
     h = start(stack, lab, None, monkeypatch)
