@@ -39,7 +39,7 @@ pub use context::{
 };
 pub use types::*;
 
-/// Topic names of the stack (absolute ROS names).
+/// Topic names of the stack (their names in the root namespace) and how a node resolves them.
 pub mod topics {
     /// `sensor_msgs/msg/JointState`, published by the sim every tick.
     pub const JOINT_STATES: &str = "/joint_states";
@@ -72,6 +72,109 @@ pub mod topics {
     /// Parse a topic string (such as the constants above) into a ros2-client [`Name`](ros2_client::Name).
     pub fn name(topic: &str) -> Result<ros2_client::Name, ros2_client::names::NameError> {
         ros2_client::Name::parse(topic)
+    }
+
+    /// Whether a topic of the stack belongs to one robot (resolved under the node's namespace)
+    /// or to the whole domain. The constants above are the names in the root namespace.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Scope {
+        /// `joint_states`, `joint_command`, `impulse`, `active_controller`: relative names, so
+        /// `/robot1/joint_states` under `__ns:=/robot1`.
+        Robot,
+        /// `/clock` (rclcpp's and rclpy's time source, and gz's clock bridge, use the absolute
+        /// `/clock` whatever the namespace) and `/diagnostics` (the aggregator's global input).
+        Global,
+    }
+
+    /// The scope of one of the stack's topics (the constants above).
+    pub fn scope_of(topic: &str) -> Scope {
+        if topic == CLOCK || topic == DIAGNOSTICS {
+            Scope::Global
+        } else {
+            Scope::Robot
+        }
+    }
+
+    /// The name a node uses for one of the stack's topics: a robot topic relative to the node's
+    /// namespace, a global one absolute; then the `-r` remaps.
+    pub fn resolve(
+        node: &crate::ros_args::NodeArgs,
+        topic: &str,
+    ) -> Result<String, crate::ros_args::NameError> {
+        match scope_of(topic) {
+            Scope::Robot => node.topic(topic.trim_start_matches('/')),
+            Scope::Global => node.topic(topic),
+        }
+    }
+
+    /// The stack's topics as one node resolves them ([`resolve`]).
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct Resolved {
+        /// [`JOINT_STATES`].
+        pub joint_states: String,
+        /// [`JOINT_COMMAND`].
+        pub joint_command: String,
+        /// [`IMPULSE`].
+        pub impulse: String,
+        /// [`ACTIVE_CONTROLLER`].
+        pub active_controller: String,
+        /// [`DIAGNOSTICS`].
+        pub diagnostics: String,
+        /// [`CLOCK`].
+        pub clock: String,
+    }
+
+    impl Resolved {
+        /// Resolve every topic for `node`.
+        pub fn new(node: &crate::ros_args::NodeArgs) -> Result<Self, crate::ros_args::NameError> {
+            Ok(Resolved {
+                joint_states: resolve(node, JOINT_STATES)?,
+                joint_command: resolve(node, JOINT_COMMAND)?,
+                impulse: resolve(node, IMPULSE)?,
+                active_controller: resolve(node, ACTIVE_CONTROLLER)?,
+                diagnostics: resolve(node, DIAGNOSTICS)?,
+                clock: resolve(node, CLOCK)?,
+            })
+        }
+    }
+
+    impl Default for Resolved {
+        /// The names in the root namespace without remaps: the constants.
+        fn default() -> Self {
+            Resolved {
+                joint_states: JOINT_STATES.to_owned(),
+                joint_command: JOINT_COMMAND.to_owned(),
+                impulse: IMPULSE.to_owned(),
+                active_controller: ACTIVE_CONTROLLER.to_owned(),
+                diagnostics: DIAGNOSTICS.to_owned(),
+                clock: CLOCK.to_owned(),
+            }
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use crate::ros_args::{split_ros_args, NodeArgs};
+
+        fn node(line: &str) -> NodeArgs {
+            let s = split_ros_args(std::iter::once("p").chain(line.split_whitespace())).unwrap();
+            NodeArgs::new(s.ros, "sim").unwrap()
+        }
+
+        #[test]
+        fn robot_topics_go_under_the_namespace_global_ones_do_not() {
+            assert_eq!(Resolved::new(&node("")).unwrap(), Resolved::default());
+            let r = Resolved::new(&node("--ros-args -r __ns:=/robot1 -r impulse:=kick")).unwrap();
+            assert_eq!(r.joint_states, "/robot1/joint_states");
+            assert_eq!(r.joint_command, "/robot1/joint_command");
+            assert_eq!(r.impulse, "/robot1/kick");
+            assert_eq!(r.active_controller, "/robot1/active_controller");
+            assert_eq!(r.diagnostics, "/diagnostics");
+            assert_eq!(r.clock, "/clock");
+            let r = Resolved::new(&node("--ros-args -r __ns:=/r2 -r /clock:=clock")).unwrap();
+            assert_eq!(r.clock, "/r2/clock");
+        }
     }
 }
 

@@ -1,8 +1,9 @@
 //! ROS 2 parameter files (`--params-file`), read the way `ros2 run ... --ros-args
-//! --params-file f.yaml` reads them: a mapping of node names (`sim`, `/sim` or
-//! the wildcard `/**`) to `ros__parameters` mappings. Later sections win
-//! (`/**` first, then the node's own), so the file `ros2 param dump` writes
-//! (`/sim: ros__parameters: ...`) is one.
+//! --params-file f.yaml` reads them: a mapping of node names or patterns (`sim`, `/sim`,
+//! `/robot1/sim`, the wildcards `/**`, `/**/sim`, `/robot*/sim`: [`crate::ros_args::node_pattern_matches`])
+//! to `ros__parameters` mappings. The node's own sections win over the wildcard ones (each
+//! group in file order), so the file `ros2 param dump` writes (`/sim: ros__parameters: ...`)
+//! is one.
 //!
 //! The file is bounded before it is parsed: at most [`MAX_FILE_BYTES`] are
 //! read (so `/dev/zero` or a FIFO cannot exhaust memory), and nesting deeper
@@ -96,7 +97,8 @@ impl<E: std::error::Error + 'static> ConfigError<E> {
     }
 }
 
-/// Read the parameters for `node` from a ROS 2 YAML file.
+/// Read the parameters for `node` (a name, or a fully qualified `/robot1/sim`) from a ROS 2
+/// YAML file.
 pub fn read_params_file(path: &Path, node: &str) -> Result<ParamMap, ParamsFileError> {
     let io = |source| ParamsFileError::Io {
         path: path.to_owned(),
@@ -158,7 +160,7 @@ fn check_depth(text: &str, max: usize) -> Result<(), ParamsTextError> {
     Ok(())
 }
 
-/// Parse the text of a ROS 2 parameters YAML for `node`.
+/// Parse the text of a ROS 2 parameters YAML for `node` (`sim` or `/robot1/sim`).
 pub fn parse_params_yaml(text: &str, node: &str) -> Result<ParamMap, ParamsTextError> {
     check_depth(text, MAX_DEPTH)?;
     let shape = |m: &str| ParamsTextError::Shape(m.to_owned());
@@ -166,19 +168,26 @@ pub fn parse_params_yaml(text: &str, node: &str) -> Result<ParamMap, ParamsTextE
     let top = doc
         .as_mapping()
         .ok_or_else(|| shape("the top level must be a mapping of node names"))?;
-    let bare = node.trim_start_matches('/');
+    let fqn = format!("/{}", node.trim_start_matches('/'));
+    // Wildcard sections first, then the node's own, each group in file order: the node's own
+    // section is the more specific one and wins.
+    let matching = |wild: bool| {
+        let fqn = fqn.as_str();
+        top.iter().filter_map(move |(k, section)| {
+            let key = k.as_str()?;
+            (key.contains('*') == wild && crate::ros_args::node_pattern_matches(key, fqn))
+                .then_some((key, section))
+        })
+    };
     let mut out = ParamMap::new();
-    for key in ["/**".to_owned(), bare.to_owned(), format!("/{bare}")] {
-        let Some(section) = top.get(key.as_str()) else {
-            continue;
-        };
+    for (key, section) in matching(true).chain(matching(false)) {
         let params = section
             .get("ros__parameters")
             .and_then(|p| p.as_mapping())
             .ok_or_else(|| {
                 ParamsTextError::Shape(format!(
                     "'{}' needs a 'ros__parameters' mapping",
-                    crate::param_table::truncate(&key, crate::param_table::ECHO_LEN)
+                    crate::param_table::truncate(key, crate::param_table::ECHO_LEN)
                 ))
             })?;
         for (k, v) in params {

@@ -18,6 +18,8 @@
 //!   matching remap rule, as rcl does.
 //! * [`RosArgs::param_overrides`] lists the parameter assignments that apply to a node, in
 //!   command-line order, reading params files through a reader the caller passes.
+//! * [`NodeArgs`] is all of that for one node, as the binaries use it: identity, resolved
+//!   names, log filter, and the parameter layer with its precedence against the own flags.
 //!
 //! # Precedence
 //! * Remaps: the **first** matching rule wins (rcl: "`__ns:=/foo __ns:=/bar` gives `/foo`").
@@ -36,12 +38,14 @@
 //! order of first appearance. Here the later assignment always wins.)
 
 pub mod names;
+pub mod node_args;
 mod parse;
 pub mod value;
 
 use std::path::{Path, PathBuf};
 
 pub use names::{expand_name, node_fqn, node_pattern_matches, NameError};
+pub use node_args::{NodeArgs, NodeArgsError};
 pub use parse::split_ros_args;
 pub use value::{parse_param_value, ValueError};
 
