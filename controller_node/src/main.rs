@@ -1,11 +1,11 @@
-//! `controller_node` binary: parse flags, resolve the law, run.
+//! `controller_node` binary: parse flags and `--ros-args`, resolve the law, run.
 
 use controller_node::config::{Cli, ControllerConfig};
 
 fn main() {
-    msgs::logging::init();
-    let cli: Cli = msgs::cli::parse_or_exit("controller_node");
-    let cfg = match ControllerConfig::resolve(&cli) {
+    let (cli, node): (Cli, _) =
+        msgs::cli::node_or_exit("controller_node", ControllerConfig::default_node_name, &[]);
+    let cfg = match ControllerConfig::resolve_with(&cli, &node) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("controller_node: error: {e}");

@@ -15,7 +15,7 @@ use control::law::Controller;
 use control::{JointsState, ScenarioKind};
 use futures::StreamExt;
 
-use msgs::{qos, topics, JointState, RosMessage, StringMsg};
+use msgs::{qos, JointState, RosMessage, StringMsg};
 use ros2_client::{Name, NodeName, NodeOptions, Publisher};
 use tracing::{info, warn};
 
@@ -119,7 +119,10 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
 
     let ctx = msgs::ros_context().context("ROS context")?;
     let mut node = ctx
-        .new_node(NodeName::new("/", &cfg.name).context("node name")?, opts)
+        .new_node(
+            NodeName::new(&cfg.namespace, &cfg.name).context("node name")?,
+            opts,
+        )
         .context("creating node")?;
 
     let topic = |node: &mut ros2_client::Node, name: &str, ty, q: &ros2_client::QosProfile| {
@@ -129,7 +132,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     };
     let t = topic(
         &mut node,
-        topics::JOINT_STATES,
+        &cfg.names.joint_states,
         JointState::type_name(),
         &qos::state(),
     )?;
@@ -138,7 +141,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         .context("/joint_states subscription")?;
     let t = topic(
         &mut node,
-        topics::JOINT_COMMAND,
+        &cfg.names.joint_command,
         JointState::type_name(),
         &qos::command(),
     )?;
@@ -147,7 +150,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         .context("/joint_command publisher")?;
     let t = topic(
         &mut node,
-        topics::ACTIVE_CONTROLLER,
+        &cfg.names.active_controller,
         StringMsg::type_name(),
         &qos::active_controller(),
     )?;

@@ -80,6 +80,29 @@ pub fn parse_node_or_exit<T: Parser>(prog: &str) -> CommandLine<T> {
     }
 }
 
+/// Everything a node's `main` does before its own configuration: split and parse the command
+/// line, apply the `--ros-args` to the node `default_name(&flags)` would name, install the log
+/// filter, and drop the flags a later `-p` replaces. Any refusal is one line and exit 2.
+pub fn node_or_exit<T: Parser>(
+    prog: &str,
+    default_name: impl FnOnce(&T) -> String,
+    aliases: &[(&str, &str)],
+) -> (T, NodeArgs) {
+    let line = parse_node_or_exit::<T>(prog);
+    let node = match NodeArgs::new(line.split.ros.clone(), &default_name(&line.cli)) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("{prog}: error: {e}");
+            std::process::exit(2);
+        }
+    };
+    crate::logging::init_with(node.log_filter());
+    match line.flags_for(&node, aliases) {
+        Ok(cli) => (cli, node),
+        Err(e) => exit_for(prog, e),
+    }
+}
+
 impl<T: Parser> CommandLine<T> {
     /// The own flags without those a later `-p` / `--params-file` of a ROS section replaces
     /// (their value then comes from `node.params`). A parameter's flag is the clap argument of

@@ -3,7 +3,9 @@
 //! Flags follow `ros2 bag record`: `-o/--output`, topics positional (default `/joint_states
 //! /joint_command /impulse /active_controller`), `-a/--all` (every discovered topic whose type
 //! `msgs` knows). Stops on SIGINT/SIGTERM (or after `--max-duration`) with the file finished.
-//! `record --recover DIR` repairs the bag of a killed recorder.
+//! `record --recover DIR` repairs the bag of a killed recorder. `--ros-args` (`-r __ns:=/robot1`,
+//! `-r FROM:=TO`, `--log-level`) resolve the topics as rcl does: the default ones and relative
+//! names go under the namespace (`/robot1/joint_states`), `/clock` and absolute names do not.
 #![forbid(unsafe_code)]
 
 use std::{
@@ -159,21 +161,52 @@ impl Recorder {
 }
 
 fn main() {
+    let line = msgs::cli::parse_node_or_exit::<Cli>("record");
+    let node = match msgs::ros_args::NodeArgs::new(line.split.ros.clone(), &line.cli.node_name) {
+        Ok(n) if n.params.is_empty() && line.split.ros.params.is_empty() => n,
+        Ok(_) => {
+            eprintln!("record: error: --ros-args: record has no parameters (-p, --params-file)");
+            std::process::exit(2);
+        }
+        Err(e) => {
+            eprintln!("record: error: {e}");
+            std::process::exit(2);
+        }
+    };
+    let filter = match node.log_filter() {
+        Some(f) => tracing_subscriber::EnvFilter::new(f),
+        None => tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+        }),
+    };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
-            }),
-        )
+        .with_env_filter(filter)
         .init();
-    if let Err(e) = run(msgs::cli::parse_or_exit::<Cli>("record")) {
+    if let Err(e) = run(line.cli, &node) {
         eprintln!("record: error: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// The name to subscribe for `topic` (resolved and remapped, relative names under the
+/// namespace as rcl does) and the stack topic it is, if it is one (`joint_states` or
+/// `/joint_states`): the root-namespace name whose type and QoS it has.
+fn resolve_topic(
+    node: &msgs::ros_args::NodeArgs,
+    topic: &str,
+) -> Result<(String, Option<&'static str>)> {
+    let stack = msgs::topics::ALL
+        .iter()
+        .map(|(t, _)| *t)
+        .find(|t| *t == topic || t.trim_start_matches('/') == topic);
+    let resolved = node
+        .topic(topic)
+        .map_err(|e| anyhow::anyhow!("bad topic name {topic:?}: {e}"))?;
+    Ok((resolved, stack))
+}
+
+fn run(cli: Cli, node: &msgs::ros_args::NodeArgs) -> Result<()> {
     if let Some(dir) = &cli.recover {
         let r = record::recover::recover(dir)?;
         println!(
@@ -198,19 +231,28 @@ fn run(cli: Cli) -> Result<()> {
         signal_hook::flag::register(sig, Arc::clone(&stop))?;
     }
 
-    let mut wanted: Vec<String> = if cli.topics.is_empty() && !cli.all {
-        DEFAULT_TOPICS.iter().map(|s| s.to_string()).collect()
+    // The default topics are the robot's, relative to the namespace.
+    let given: Vec<String> = if cli.topics.is_empty() && !cli.all {
+        DEFAULT_TOPICS
+            .iter()
+            .map(|s| s.trim_start_matches('/').to_string())
+            .collect()
     } else {
         cli.topics.clone()
     };
-    wanted.dedup();
-    for t in &wanted {
-        Name::parse(t).map_err(|e| anyhow::anyhow!("bad topic name {t:?}: {e:?}"))?;
+    let mut wanted: Vec<(String, Option<&'static str>)> = Vec::new();
+    for t in &given {
+        let (name, stack) = resolve_topic(node, t)?;
+        Name::parse(&name).map_err(|e| anyhow::anyhow!("bad topic name {t:?}: {e:?}"))?;
+        if !wanted.iter().any(|(n, _)| *n == name) {
+            wanted.push((name, stack));
+        }
     }
 
     let ctx = msgs::ros_context()?;
+    let id = &node.identity;
     let node = ctx
-        .new_node(NodeName::new("/", &cli.node_name)?, NodeOptions::new())
+        .new_node(NodeName::new(&id.namespace, &id.name)?, NodeOptions::new())
         .context("create node")?;
     let subscriber = ctx
         .domain_participant()
@@ -270,10 +312,11 @@ fn run(cli: Cli) -> Result<()> {
         Ok(())
     };
 
-    for t in &wanted {
-        match TopicSpec::stack_topic(t) {
-            Some(spec) => {
-                let qos = if t == msgs::topics::CLOCK {
+    for (t, stack) in &wanted {
+        match stack.and_then(TopicSpec::stack_topic) {
+            Some(mut spec) => {
+                spec.name = t.clone();
+                let qos = if *stack == Some(msgs::topics::CLOCK) {
                     reader_qos(&msgs::qos::clock_subscription())
                 } else {
                     reader_qos(&spec.qos)

@@ -1,11 +1,14 @@
-//! `sim_node` binary: parse flags, resolve the configuration, run.
+//! `sim_node` binary: parse flags and `--ros-args`, resolve the configuration, run.
 
-use sim_node::config::{Cli, SimConfig};
+use sim_node::config::{Cli, SimConfig, FLAG_ALIASES};
 
 fn main() {
-    msgs::logging::init();
-    let cli: Cli = msgs::cli::parse_or_exit("sim_node");
-    let cfg = match SimConfig::resolve(&cli) {
+    let (cli, node): (Cli, _) = msgs::cli::node_or_exit(
+        "sim_node",
+        |c| SimConfig::default_node_name(c).to_owned(),
+        FLAG_ALIASES,
+    );
+    let cfg = match SimConfig::resolve_with(&cli, &node) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("sim_node: error: {e}");

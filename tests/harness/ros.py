@@ -72,10 +72,21 @@ TOPIC_TYPES = {
 }
 
 
-def msg_type(topic: str):
+def topic_info(topic: str, like: str | None = None):
+    """(module, type, QoS kind) of one of the stack's topics: by its name, by the name of the
+    stack topic it stands for (`like`, for a remapped one), or by its last token (a namespaced
+    ``/robot1/joint_states`` is a ``/joint_states``)."""
+    if like is not None:
+        return TOPIC_TYPES[like]
+    if topic in TOPIC_TYPES:
+        return TOPIC_TYPES[topic]
+    return TOPIC_TYPES["/" + topic.rsplit("/", 1)[-1]]
+
+
+def msg_type(topic: str, like: str | None = None):
     import importlib
 
-    mod, name, _ = TOPIC_TYPES[topic]
+    mod, name, _ = topic_info(topic, like)
     return getattr(importlib.import_module(mod), name)
 
 
@@ -166,18 +177,20 @@ class Ros:
         time.sleep(seconds)
 
     # -- topics ---------------------------------------------------------------
-    def record(self, topic: str, qos: str | None = None) -> Recorder:
+    def record(self, topic: str, qos: str | None = None, like: str | None = None) -> Recorder:
+        """Record `topic` (a stack topic, namespaced or not; `like` names the stack topic a
+        remapped one stands for)."""
         if topic in self.recorders:
             return self.recorders[topic]
         rec = Recorder()
-        kind = qos or TOPIC_TYPES[topic][2]
-        self.node.create_subscription(msg_type(topic), topic, rec.add, _qos(kind))
+        kind = qos or topic_info(topic, like)[2]
+        self.node.create_subscription(msg_type(topic, like), topic, rec.add, _qos(kind))
         self.recorders[topic] = rec
         return rec
 
     def publisher(self, topic: str):
         if topic not in self._pubs:
-            kind = TOPIC_TYPES[topic][2]
+            kind = topic_info(topic)[2]
             self._pubs[topic] = self.node.create_publisher(msg_type(topic), topic, _qos(kind))
         return self._pubs[topic]
 
@@ -185,7 +198,9 @@ class Ros:
         pub = self.publisher(topic)
         return wait_until(lambda: pub.get_subscription_count() >= n, timeout)
 
-    def impulse(self, torque_xyz=(0.0, 1.0, 0.0), ack_timeout: float = 5.0, frame_id: str = "world") -> bool:
+    def impulse(
+        self, torque_xyz=(0.0, 1.0, 0.0), ack_timeout: float = 5.0, frame_id: str = "world", topic: str = "/impulse"
+    ) -> bool:
         """Publish one impulse on the link `frame_id` ("world": the sim's
         default, the top link) and wait until every matched reader
         acknowledged it (a reader that matched us late gets it on the
@@ -197,7 +212,7 @@ class Ros:
         m = WrenchStamped()
         m.header.frame_id = frame_id
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque_xyz)
-        pub = self.publisher("/impulse")
+        pub = self.publisher(topic)
         pub.publish(m)
         return pub.wait_for_all_acked(Duration(seconds=ack_timeout))
 

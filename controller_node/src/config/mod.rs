@@ -1,6 +1,8 @@
 //! `controller_node`'s flags and params YAML, resolved into a [`Design`]
 //! ([`LawParams`] and, for the leg, its N-joint weights and gain).
-//! Precedence: defaults < `--params-file` < flags. The same parameter names
+//! Precedence: defaults < `--params-file` < flags; a flag against a `-p` or a
+//! ROS section's `--params-file` (`msgs::ros_args::NodeArgs`): the later on the
+//! command line wins. The same parameter names
 //! are served over the rcl_interfaces parameter services, and
 //! [`apply_parameter`] maps a set request onto a copy of the design.
 
@@ -10,6 +12,7 @@ use clap::Parser;
 use control::law::{build_joints, ControlError, Controller, Law, LawParams};
 use control::model::{DesignModel, Plant};
 use msgs::param_table::{Choice, ParamError, ParamSpec};
+use msgs::ros_args::NodeArgs;
 use msgs::scenario::ScenarioKind;
 use ros2_client::ParameterValue;
 
@@ -108,6 +111,10 @@ fn err(name: &str, m: impl Into<String>) -> ConfigError {
 pub struct ControllerConfig {
     /// Node name and `frame_id` of the commands.
     pub name: String,
+    /// ROS namespace (`/`, `/robot1`).
+    pub namespace: String,
+    /// The topics, resolved in the namespace and remapped.
+    pub names: msgs::topics::Resolved,
     /// The law.
     pub law: Law,
     /// Its one-joint parameters (the knobs every plant uses).
@@ -404,26 +411,47 @@ fn same(a: f64, b: f64) -> bool {
 }
 
 impl ControllerConfig {
-    /// Merge defaults, params file and flags; check each value by its
-    /// parameter's rule, then validate the whole by building the law.
+    /// The node name the flags ask for (the default for `__node`): `--name`, else the law,
+    /// else a placeholder until the params file names the law.
+    pub fn default_node_name(cli: &Cli) -> String {
+        cli.name
+            .clone()
+            .or_else(|| cli.law.map(|l| l.as_str().to_owned()))
+            .unwrap_or_else(|| "controller".to_owned())
+    }
+
+    /// [`ControllerConfig::resolve_with`] without `--ros-args`.
     pub fn resolve(cli: &Cli) -> Result<Self, ConfigError> {
-        if let Some(n) = &cli.name {
+        Self::resolve_with(cli, &NodeArgs::root(&Self::default_node_name(cli)))
+    }
+
+    /// Merge defaults, params file, the `--ros-args` parameters and flags (`cli` already
+    /// without the flags a later `-p` replaces); check each value by its parameter's rule,
+    /// then validate the whole by building the law.
+    pub fn resolve_with(cli: &Cli, node: &NodeArgs) -> Result<Self, ConfigError> {
+        let renamed = node.renamed().then(|| node.identity.name.clone());
+        for n in cli.name.iter().chain(&renamed) {
             TABLE
                 .spec("controller_name")
                 .check(&ParameterValue::String(n.clone()))?;
         }
+        let namespace = node.identity.namespace.clone();
+        let names =
+            msgs::topics::Resolved::new(node).map_err(|e| err("--ros-args", e.to_string()))?;
         // The params-file section is the node's name, which defaults to the law.
         let file = match &cli.params_file {
             Some(path) => {
-                let node = cli
-                    .name
+                let section = renamed
                     .clone()
+                    .or_else(|| cli.name.clone())
                     .or_else(|| cli.law.map(|l| l.as_str().to_owned()))
+                    .map(|n| msgs::ros_args::node_fqn(&namespace, &n))
                     .unwrap_or_default();
-                msgs::params::read_params_file(path, &node)?
+                msgs::params::read_params_file(path, &section)?
             }
             None => msgs::params::ParamMap::new(),
         };
+        let file = node.over(file);
         let use_sim_time = msgs::params::use_sim_time(&file)?.unwrap_or(false);
         let mut given = std::collections::BTreeMap::new();
         for (key, v) in &file {
@@ -453,7 +481,9 @@ impl ControllerConfig {
                 ))
             }
         };
-        let name = cli.name.clone().unwrap_or_else(|| law.as_str().to_owned());
+        let name = renamed
+            .or_else(|| cli.name.clone())
+            .unwrap_or_else(|| law.as_str().to_owned());
         if let Some(n) = file_str("controller_name") {
             if n != name {
                 return Err(err(
@@ -576,6 +606,8 @@ impl ControllerConfig {
         }
         Ok(Self {
             name,
+            namespace,
+            names,
             law,
             params: design.one,
             leg: design.leg,

@@ -32,6 +32,8 @@ pub struct NodeArgs {
     pub ros: RosArgs,
     /// The node's namespace and name after `__ns` / `__node`.
     pub identity: NodeIdentity,
+    /// The name the program gave before `__node`.
+    pub default_name: String,
     /// The parameters the ROS sections set for this node, the last assignment of each.
     pub params: ParamMap,
     /// The argv index of the assignment kept in `params`, by name.
@@ -61,6 +63,7 @@ impl NodeArgs {
         Ok(NodeArgs {
             ros,
             identity,
+            default_name: default_name.to_owned(),
             params,
             params_at,
         })
@@ -73,8 +76,14 @@ impl NodeArgs {
                 namespace: "/".to_owned(),
                 name: name.to_owned(),
             },
+            default_name: name.to_owned(),
             ..NodeArgs::default()
         }
+    }
+
+    /// Whether `__node` gave the node another name than the program's.
+    pub fn renamed(&self) -> bool {
+        self.identity.name != self.default_name
     }
 
     /// `base` (the node's own `--params-file`) with the ROS sections' parameters over it.

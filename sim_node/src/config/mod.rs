@@ -1,7 +1,9 @@
 //! `sim_node`'s configuration: command-line flags, a ROS 2 style parameters
-//! YAML (`--params-file`, `sim: ros__parameters: {...}`), and their merge.
+//! YAML (`--params-file`, `sim: ros__parameters: {...}`), the `--ros-args`
+//! (`msgs::ros_args::NodeArgs`: name, namespace, remaps, `-p`), and their merge.
 //! Precedence: built-in defaults < params file < explicit flags, as with
-//! `ros2 run ... --ros-args --params-file f -p x:=y`.
+//! `ros2 run ... --ros-args --params-file f -p x:=y`; a flag against a `-p` or a
+//! ROS section's `--params-file`: the later on the command line wins.
 //!
 //! Every bad value ends up as one [`ConfigError`] line that names the field.
 
@@ -10,6 +12,7 @@ use std::path::PathBuf;
 use clap::Parser;
 use msgs::param_table::{choice_parser, Choice, ParamError, ParamSpec};
 use msgs::params::ParamMap;
+use msgs::ros_args::NodeArgs;
 use ros2_client::ParameterValue;
 use sim_core::{AnkleJoint, ScenarioConfig, Stepper};
 
@@ -152,11 +155,41 @@ fn bad(name: &str, msg: impl Into<String>) -> ConfigError {
     ConfigError::param(name, msg)
 }
 
+/// The flags whose parameter has another name (`-p active_controller:=` replaces `--active`).
+pub const FLAG_ALIASES: &[(&str, &str)] = &[("active_controller", "active")];
+
+/// The sim's services, as the node resolves `~/pause`, `~/step`, `~/reset`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// SetBool: stop / resume ticking.
+    pub pause: String,
+    /// Trigger: one tick while paused.
+    pub step: String,
+    /// Trigger: back to the initial state.
+    pub reset: String,
+}
+
+impl ServiceNames {
+    fn new(node: &NodeArgs) -> Result<Self, msgs::ros_args::NameError> {
+        Ok(ServiceNames {
+            pause: node.service("~/pause")?,
+            step: node.service("~/step")?,
+            reset: node.service("~/reset")?,
+        })
+    }
+}
+
 /// The resolved configuration of one sim run.
 #[derive(Clone, Debug)]
 pub struct SimConfig {
     /// ROS node name.
     pub node_name: String,
+    /// ROS namespace (`/`, `/robot1`).
+    pub namespace: String,
+    /// The topics, resolved in the namespace and remapped.
+    pub names: msgs::topics::Resolved,
+    /// The services, resolved under the node and remapped.
+    pub services: ServiceNames,
     /// Which scenario.
     pub scenario_kind: ScenarioKind,
     /// The scenario's full configuration.
@@ -205,6 +238,13 @@ impl SimConfig {
     /// One control period, s.
     pub fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
+    }
+
+    /// The node's name as `/diagnostics` statuses carry it: the base name in the root
+    /// namespace (`sim`), otherwise the FQN without its leading `/` (`robot1/sim`), so the
+    /// robots on one domain are told apart on the global topic.
+    pub fn status_prefix(&self) -> String {
+        msgs::ros_args::node_fqn(&self.namespace, &self.node_name)[1..].to_owned()
     }
 
     /// The declared parameters with their start-up values; `plant` is the
@@ -442,18 +482,30 @@ fn check_derived(
 }
 
 impl SimConfig {
-    /// Merge defaults, the params file and the flags, and validate each
-    /// value by its parameter's rule.
+    /// The node name the flags ask for (the default for `__node`).
+    pub fn default_node_name(cli: &Cli) -> &str {
+        cli.node_name.as_deref().unwrap_or(msgs::nodes::SIM)
+    }
+
+    /// [`SimConfig::resolve_with`] without `--ros-args`.
     pub fn resolve(cli: &Cli) -> Result<Self, ConfigError> {
-        let node_name = cli
-            .node_name
-            .clone()
-            .unwrap_or_else(|| msgs::nodes::SIM.to_owned());
+        Self::resolve_with(cli, &NodeArgs::root(Self::default_node_name(cli)))
+    }
+
+    /// Merge defaults, the params file, the `--ros-args` parameters and the flags (`cli`
+    /// already without the flags a later `-p` replaces), and validate each value by its
+    /// parameter's rule.
+    pub fn resolve_with(cli: &Cli, node: &NodeArgs) -> Result<Self, ConfigError> {
+        let node_name = node.identity.name.clone();
+        let names =
+            msgs::topics::Resolved::new(node).map_err(|e| bad("--ros-args", e.to_string()))?;
+        let services = ServiceNames::new(node).map_err(|e| bad("--ros-args", e.to_string()))?;
         let file = match &cli.params_file {
-            Some(p) => msgs::params::read_params_file(p, &node_name)?,
+            Some(p) => msgs::params::read_params_file(p, &node.identity.fqn())?,
             None => ParamMap::new(),
         };
-        // Unknown keys in the params file are errors, not silently ignored.
+        let file = node.over(file);
+        // Unknown keys in the params file or `-p` are errors, not silently ignored.
         if let Some(k) = file
             .keys()
             .find(|k| TABLE.get(k).is_none() && k.as_str() != msgs::params::USE_SIM_TIME)
@@ -609,6 +661,9 @@ impl SimConfig {
 
         Ok(SimConfig {
             node_name,
+            namespace: node.identity.namespace.clone(),
+            names,
+            services,
             scenario_kind,
             scenario,
             mode,

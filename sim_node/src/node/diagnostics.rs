@@ -10,7 +10,7 @@ use anyhow::Context as _;
 use futures::future::Either;
 use msgs::diagnostics as key;
 use msgs::param_table::Choice;
-use msgs::{qos, topics, DiagnosticArray, DiagnosticStatus, Header, KeyValue, RosMessage};
+use msgs::{qos, DiagnosticArray, DiagnosticStatus, Header, KeyValue, RosMessage};
 use ros2_client::{Name, Node, Publisher};
 use tracing::warn;
 
@@ -221,8 +221,9 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
         .unwrap_or_else(|e| e.into_inner())
         .clone();
     let heard = sh.gate.sources();
+    let prefix = cfg.status_prefix();
     build(&DiagInput {
-        node_name: &cfg.node_name,
+        node_name: &prefix,
         mode: cfg.mode,
         rate_hz: cfg.rate_hz,
         joint,
@@ -230,9 +231,7 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
         snap: &snap,
         sim_time_s: f64::from_bits(sh.sim_time_bits.load(Ordering::Relaxed)),
         heard: &heard,
-        instance: sh
-            .other_sims
-            .status(&cfg.node_name, &format!("ode:{joint}")),
+        instance: sh.other_sims.status(&prefix, &format!("ode:{joint}")),
     })
 }
 
@@ -244,7 +243,7 @@ pub(super) fn start_diagnostics(
     events: smol::channel::Receiver<()>,
 ) -> anyhow::Result<()> {
     let joint = joints.join(",");
-    let n = Name::parse(topics::DIAGNOSTICS).context("diagnostics topic name")?;
+    let n = Name::parse(&cfg.names.diagnostics).context("diagnostics topic name")?;
     let t = node
         .create_topic(&n, DiagnosticArray::type_name(), &qos::diagnostics())
         .context("diagnostics topic")?;

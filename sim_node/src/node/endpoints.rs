@@ -1,5 +1,6 @@
 //! The topic endpoints the tick loop owns and the publishing of state,
-//! `/clock` and `/active_controller`.
+//! `/clock` and `/active_controller`; the topics are created with the names the
+//! configuration resolved (namespace, remaps), always absolute.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -25,6 +26,7 @@ pub(super) struct Endpoints {
 
 pub(super) fn make_endpoints(
     node: &mut Node,
+    names: &topics::Resolved,
     period: Duration,
 ) -> anyhow::Result<(Endpoints, Subscription<JointState>)> {
     // The tick loop's reliable writers may block at most a tenth of a period
@@ -43,23 +45,23 @@ pub(super) fn make_endpoints(
         node.create_topic(&n, M::type_name(), q)
             .with_context(|| format!("topic {name}"))
     }
-    let t = topic::<JointState>(node, topics::JOINT_STATES, &qos::state())?;
+    let t = topic::<JointState>(node, &names.joint_states, &qos::state())?;
     let states = node
         .create_publisher(&t, Some(on_tick(qos::state())))
         .context("/joint_states publisher")?;
-    let t = topic::<Clock>(node, topics::CLOCK, &qos::clock())?;
+    let t = topic::<Clock>(node, &names.clock, &qos::clock())?;
     let clock = node
         .create_publisher(&t, Some(on_tick(qos::clock())))
         .context("/clock publisher")?;
-    let t = topic::<StringMsg>(node, topics::ACTIVE_CONTROLLER, &qos::active_controller())?;
+    let t = topic::<StringMsg>(node, &names.active_controller, &qos::active_controller())?;
     let active = node
         .create_publisher(&t, Some(qos::active_controller()))
         .context("/active_controller publisher")?;
-    let t = topic::<JointState>(node, topics::JOINT_COMMAND, &qos::command())?;
+    let t = topic::<JointState>(node, &names.joint_command, &qos::command())?;
     let commands: Subscription<JointState> = node
         .create_subscription(&t, Some(qos::command_reader()))
         .context("/joint_command subscription")?;
-    let t = topic::<WrenchStamped>(node, topics::IMPULSE, &qos::impulse())?;
+    let t = topic::<WrenchStamped>(node, &names.impulse, &qos::impulse())?;
     let impulses = node
         .create_subscription(&t, Some(qos::impulse()))
         .context("/impulse subscription")?;

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use futures::{future::Either, StreamExt};
-use msgs::{topics, JointState};
+use msgs::JointState;
 use ros2_client::Subscription;
 use tracing::{error, info};
 
@@ -252,7 +252,7 @@ impl Sim {
         // Discovery lists this sim's own writer too.
         let n = self
             .node
-            .publisher_count(topics::JOINT_STATES)
+            .publisher_count(&self.cfg.names.joint_states)
             .saturating_sub(1);
         match others.update(n, now) {
             Some(Episode::Began) => {

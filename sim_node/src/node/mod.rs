@@ -173,19 +173,26 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     let opts = params::handle_sets(opts, &shared);
     let mut node = ctx
         .new_node(
-            NodeName::new("/", &cfg.node_name).with_context(|| {
+            NodeName::new(&cfg.namespace, &cfg.node_name).with_context(|| {
                 format!(
                     "bad node name '{}'",
-                    msgs::param_table::truncate(&cfg.node_name, msgs::param_table::ECHO_LEN)
+                    msgs::param_table::truncate(
+                        &msgs::ros_args::node_fqn(&cfg.namespace, &cfg.node_name),
+                        msgs::param_table::ECHO_LEN
+                    )
                 )
             })?,
             opts,
         )
         .context("creating node")?;
 
-    let (ep, commands) = make_endpoints(&mut node, Duration::from_secs_f64(cfg.period_s()))?;
+    let (ep, commands) = make_endpoints(
+        &mut node,
+        &cfg.names,
+        Duration::from_secs_f64(cfg.period_s()),
+    )?;
     let (ctl_tx, ctl_rx) = smol::channel::bounded::<ControlRequest>(16);
-    start_services(&mut node, &cfg.node_name, ctl_tx)?;
+    start_services(&mut node, &cfg.services, ctl_tx)?;
     let (diag_tx, diag_rx) = smol::channel::bounded::<()>(16);
     diagnostics::start_diagnostics(&mut node, &cfg, joints, Arc::clone(&shared), diag_rx)?;
 

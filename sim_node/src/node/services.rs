@@ -12,7 +12,7 @@ use tracing::info;
 
 use super::intake::CommandStream;
 use super::Sim;
-use crate::config::Mode;
+use crate::config::{Mode, ServiceNames};
 use crate::timing::Grid;
 
 /// A request from a service to the tick loop.
@@ -40,15 +40,14 @@ enum After {
 /// what the loop did (or an error after 5 s, so a client never hangs).
 pub(super) fn start_services(
     node: &mut Node,
-    node_name: &str,
+    names: &ServiceNames,
     ctl: smol::channel::Sender<ControlRequest>,
 ) -> anyhow::Result<()> {
-    let sname =
-        |s: &str| Name::new(&format!("/{node_name}"), s).with_context(|| format!("service {s}"));
+    let sname = |s: &str| Name::parse(s).with_context(|| format!("service {s}"));
     let pause = node
         .create_server::<<SetBool as RosService>::Request, <SetBool as RosService>::Response>(
             ServiceMapping::Enhanced,
-            &sname("pause")?,
+            &sname(&names.pause)?,
             &SetBool::type_name(),
             qos::service(),
             qos::service(),
@@ -57,7 +56,7 @@ pub(super) fn start_services(
     let step = node
         .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
             ServiceMapping::Enhanced,
-            &sname("step")?,
+            &sname(&names.step)?,
             &Trigger::type_name(),
             qos::service(),
             qos::service(),
@@ -66,7 +65,7 @@ pub(super) fn start_services(
     let reset = node
         .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
             ServiceMapping::Enhanced,
-            &sname("reset")?,
+            &sname(&names.reset)?,
             &Trigger::type_name(),
             qos::service(),
             qos::service(),
