@@ -162,3 +162,42 @@ fn parameter_sets_are_validated_by_building_the_law() {
     )
     .is_err());
 }
+
+fn from_line(line: &str) -> Result<ControllerConfig, ConfigError> {
+    let parsed = msgs::cli::parse_node::<Cli, _, _>(line.split_whitespace()).unwrap();
+    let node = NodeArgs::new(
+        parsed.split.ros.clone(),
+        &ControllerConfig::default_node_name(&parsed.cli),
+    )
+    .unwrap();
+    let cli = parsed.flags_for(&node, &[]).unwrap();
+    ControllerConfig::resolve_with(&cli, &node)
+}
+
+#[test]
+fn ros_args_name_the_controller_and_set_its_parameters() {
+    let c = from_line("controller_node --law lqr --ros-args -r __ns:=/robot2").unwrap();
+    assert_eq!((c.namespace.as_str(), c.name.as_str()), ("/robot2", "lqr"));
+    assert_eq!(c.names.joint_command, "/robot2/joint_command");
+    assert_eq!(c.names.active_controller, "/robot2/active_controller");
+    // `__node` renames the node, and so the frame_id of its commands.
+    let c = from_line("controller_node --law lqr --name a --ros-args -r __node:=b").unwrap();
+    assert_eq!(c.name, "b");
+    // A later -p beats the flag, an earlier one loses to it.
+    let c = from_line("controller_node --law gains --k 1,2 --ros-args -p k:=[3.0,4.0]").unwrap();
+    assert_eq!(c.params.k, [3.0, 4.0]);
+    let c = from_line("controller_node --law gains --ros-args -p k:=[3.0,4.0] -- --k 1,2").unwrap();
+    assert_eq!(c.params.k, [1.0, 2.0]);
+    let c =
+        from_line("controller_node --law lqr --ros-args -p lqr:r:=2.0 -p gains:r:=9.0").unwrap();
+    assert_eq!(c.params.r, 2.0);
+    // The law's own refusal still comes through.
+    let e = from_line("controller_node --law lqr --ros-args -p r:=-1.0").unwrap_err();
+    assert!(e.to_string().contains('r'), "{e}");
+    let long = "a".repeat(70);
+    let e = from_line(&format!(
+        "controller_node --law lqr --ros-args -r __node:={long}"
+    ))
+    .unwrap_err();
+    assert!(e.to_string().contains("controller_name"), "{e}");
+}

@@ -220,3 +220,101 @@ fn malformed_and_unknown_params_are_errors() {
     assert!(e.contains("rate_hzz"), "{e}");
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// Resolve a whole command line the way `main` does.
+fn from_line(line: &str) -> Result<SimConfig, ConfigError> {
+    let parsed = msgs::cli::parse_node::<Cli, _, _>(line.split_whitespace()).unwrap();
+    let node = NodeArgs::new(
+        parsed.split.ros.clone(),
+        SimConfig::default_node_name(&parsed.cli),
+    )
+    .unwrap();
+    let cli = parsed.flags_for(&node, FLAG_ALIASES).unwrap();
+    SimConfig::resolve_with(&cli, &node)
+}
+
+#[test]
+fn ros_args_name_the_node_its_topics_and_services() {
+    let c = from_line("sim_node --ros-args -r __ns:=/robot1 -r impulse:=kick").unwrap();
+    assert_eq!(
+        (c.namespace.as_str(), c.node_name.as_str()),
+        ("/robot1", "sim")
+    );
+    assert_eq!(c.names.joint_states, "/robot1/joint_states");
+    assert_eq!(c.names.impulse, "/robot1/kick");
+    assert_eq!(c.names.clock, "/clock");
+    assert_eq!(c.names.diagnostics, "/diagnostics");
+    assert_eq!(c.services.pause, "/robot1/sim/pause");
+    assert_eq!(c.status_prefix(), "robot1/sim");
+    let c = from_line("sim_node --node-name plant --ros-args -r __node:=arm").unwrap();
+    assert_eq!((c.namespace.as_str(), c.node_name.as_str()), ("/", "arm"));
+    assert_eq!(c.services.step, "/arm/step");
+    assert_eq!(c.status_prefix(), "arm");
+    // Without --ros-args: today's names.
+    let c = from_line("sim_node").unwrap();
+    assert_eq!(c.names, msgs::topics::Resolved::default());
+    assert_eq!(c.services.reset, "/sim/reset");
+}
+
+#[test]
+fn a_flag_and_a_ros_param_the_later_wins() {
+    let rate = |line: &str| from_line(line).unwrap().rate_hz;
+    assert_eq!(
+        rate("sim_node --rate-hz 20 --ros-args -p rate_hz:=50.0"),
+        50.0
+    );
+    assert_eq!(
+        rate("sim_node --ros-args -p rate_hz:=50.0 -- --rate-hz 20"),
+        20.0
+    );
+    // An integer is accepted for a double, as from a params file.
+    assert_eq!(rate("sim_node --ros-args -p rate_hz:=40"), 40.0);
+    // `--active` is the flag of `active_controller`.
+    let c = from_line("sim_node --active lqr --ros-args -p active_controller:=gains").unwrap();
+    assert_eq!(c.active, "gains");
+    let c = from_line("sim_node --ros-args -p active_controller:=gains -- --active lqr").unwrap();
+    assert_eq!(c.active, "lqr");
+    // Another node's -p does not apply.
+    assert_eq!(rate("sim_node --ros-args -p lqr:rate_hz:=50.0"), 30.0);
+}
+
+#[test]
+fn ros_params_are_checked_like_the_params_file() {
+    let e = |line: &str| from_line(line).unwrap_err().to_string();
+    assert!(e("sim_node --ros-args -p bogus:=1").contains("unknown parameter"));
+    assert!(e("sim_node --ros-args -p rate_hz:=fast").contains("rate_hz"));
+    assert!(e("sim_node --ros-args -p use_sim_time:=true").contains("use_sim_time"));
+}
+
+#[test]
+fn the_own_params_file_is_below_ros_params_and_flags() {
+    let dir = std::env::temp_dir().join(format!("simcfg-layers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let own = dir.join("own.yaml");
+    std::fs::write(
+        &own,
+        "/robot1/sim:\n  ros__parameters: {rate_hz: 10.0, substeps: 3, fallback: damp}\n",
+    )
+    .unwrap();
+    let ros = dir.join("ros.yaml");
+    std::fs::write(
+        &ros,
+        "/**:\n  ros__parameters: {substeps: 4}\n/robot2/sim:\n  ros__parameters: {substeps: 9}\n",
+    )
+    .unwrap();
+    let c = from_line(&format!(
+        "sim_node --params-file {} --rate-hz 20 --ros-args -r __ns:=/robot1 --params-file {}",
+        own.display(),
+        ros.display()
+    ))
+    .unwrap();
+    // The own file's node section is found by the FQN; the flag beats it; the ROS file
+    // beats it too (and its /robot2 section is not ours).
+    assert_eq!(c.rate_hz, 20.0);
+    assert_eq!(c.substeps, 4);
+    assert_eq!(
+        FallbackKind::of_fallback(&c.watchdog.fallback),
+        FallbackKind::Damp
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
