@@ -165,3 +165,43 @@ def test_unsupported_ros_args_are_refused_with_one_line(stack, exe):
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = [l for l in r.stderr.splitlines() if l.strip()]
     assert lines == [f"{exe}: error: --ros-args: --enclave is not supported by this node"], lines
+
+
+def test_launch_starts_n_robots_and_ctrl_c_stops_them_all(stack, ros_factory):
+    import os
+    import signal
+    import subprocess
+
+    from harness import REPO, bin_dir
+
+    launch = stack.spawn(
+        "launch",
+        ["bash", str(REPO / "launch_scripts" / "launch.sh"), "--robots", "2", "--controllers", "lqr gains"],
+        env={"STACK_BIN_DIR": str(bin_dir())},
+    )
+    time.sleep(1.0)  # the rclpy node joins after the robots (see the first test)
+    ros = ros_factory()
+    diags = ros.record("/diagnostics")
+    for k in (1, 2):
+        assert wait_until(lambda: in_charge(diags, f"robot{k}/sim", "lqr"), 20.0), f"robot{k} loop not closed"
+    topics = ros.topics()
+    for k in (1, 2):
+        for t in ("joint_states", "joint_command", "clock"):
+            assert f"/robot{k}/{t}" in topics, sorted(topics)
+    assert "/joint_states" not in topics and "/clock" not in topics, sorted(topics)
+    children = subprocess.run(["pgrep", "-P", str(launch.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) == 6, children  # 2 × (sim + lqr + gains)
+    # To launch.sh alone (Ctrl-C in a terminal reaches the whole group): it must stop the rest.
+    os.kill(launch.pid, signal.SIGINT)
+    assert launch.wait(10.0) is not None, "launch.sh did not stop on SIGINT"
+
+    def gone(pid: str) -> bool:
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            return True
+        # A zombie is gone too (its parent has exited and it waits for init to reap it).
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] == "Z"
+
+    assert wait_until(lambda: all(gone(p) for p in children), 5.0), children

@@ -14,7 +14,8 @@
 //!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
 //!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
 //!   ([`scenario`]) and design-model choice ([`design_model`]), the `/diagnostics` key
-//!   names ([`diagnostics`]), the nodes' log setup ([`logging`]) and flag parsing ([`cli`]);
+//!   names ([`diagnostics`]), the nodes' log setup ([`logging`]), flag parsing ([`cli`]) and the
+//!   standard ROS 2 arguments with rcl's name resolution ([`ros_args`]);
 //!   input validation lives with its user, `sim_node::wire`.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
