@@ -205,3 +205,33 @@ def test_launch_starts_n_robots_and_ctrl_c_stops_them_all(stack, ros_factory):
             return f.read().split(")")[-1].split()[0] == "Z"
 
     assert wait_until(lambda: all(gone(p) for p in children), 5.0), children
+
+
+def test_record_in_a_namespace_records_that_robots_topics(stack, tmp_path):
+    start_robot(stack, "/robot1")
+    start_robot(stack, "/robot2")
+    p = stack.run(
+        "record",
+        "record",
+        "-o",
+        str(tmp_path / "bag"),
+        "--max-duration",
+        "4",
+        "--ros-args",
+        "-r",
+        "__ns:=/robot1",
+        timeout=30.0,
+    )
+    r = p.completed()
+    assert r.returncode == 0, r.stderr
+    line = next(l for l in r.stdout.splitlines() if l.startswith("RECORDED"))
+    counts = dict(kv.split("=") for kv in line.split("(", 1)[1].rstrip(")").split(", "))
+    assert set(counts) == {
+        "/robot1/joint_states",
+        "/robot1/joint_command",
+        "/robot1/impulse",
+        "/robot1/active_controller",
+    }, line
+    assert int(counts["/robot1/joint_states"]) > 30 and int(counts["/robot1/joint_command"]) > 30, line
+    metadata = (tmp_path / "bag" / "metadata.yaml").read_text()
+    assert "/robot2/" not in metadata

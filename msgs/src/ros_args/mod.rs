@@ -25,10 +25,11 @@
 //! * Remaps: the **first** matching rule wins (rcl: "`__ns:=/foo __ns:=/bar` gives `/foo`").
 //! * Parameters: rcl parses `--params-file` and `-p` into one table in command-line order, so
 //!   the **last** assignment on the command line wins, whichever of the two it comes from;
-//!   inside one file, the node's sections apply in file order. [`RosArgs::param_overrides`]
+//!   inside one file, the wildcard sections apply first and the node's own sections after
+//!   them, each group in file order (`msgs::params::parse_params_yaml`). [`RosArgs::param_overrides`]
 //!   returns them in that order, each with the argv index of its `-p` / `--params-file`.
 //! * The program's own flags (`--rate-hz 50`) against `-p rate_hz:=100`: **whatever comes later
-//!   on the command line wins**. [`SplitArgs::own_argv_index`] maps each own argument back to
+//!   on the command line wins** ([`NodeArgs`] and `msgs::cli::CommandLine::flags_for` apply it). [`SplitArgs::own_argv_index`] maps each own argument back to
 //!   its argv index, so a node compares clap's `ArgMatches::index_of` (an index into
 //!   [`SplitArgs::own`]) mapped through it with [`ParamOverride::argv_index`].
 //! * Log levels: the last `--log-level LEVEL` sets the default; the last `NAME:=LEVEL` per name.
