@@ -14,7 +14,7 @@ import pytest
 
 from harness import controller_of, diag_values, wait_until
 
-ROBOTS = 3
+ROBOTS = 4
 
 
 def ns_args(ns: str, *rules: str) -> list[str]:
