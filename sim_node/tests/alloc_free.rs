@@ -97,7 +97,7 @@ fn validating_and_offering_a_decoded_command_does_not_allocate() {
     // Warm-up: both sources get their registry entry.
     for (a, b) in decoded.iter().take(5) {
         for m in [a, b] {
-            let c = wire::validate_command(m, JOINT, LIMITS, origin).expect("valid");
+            let c = wire::validate_command(m, &[JOINT], LIMITS, origin).expect("valid");
             sup.offer(c.source, c.stamp_ns, c.actuation);
         }
     }
@@ -105,7 +105,7 @@ fn validating_and_offering_a_decoded_command_does_not_allocate() {
         let mut accepted = 0;
         for (a, b) in &decoded[5..] {
             for m in [a, b] {
-                let c = wire::validate_command(m, JOINT, LIMITS, origin).expect("valid");
+                let c = wire::validate_command(m, &[JOINT], LIMITS, origin).expect("valid");
                 sup.offer(c.source, c.stamp_ns, c.actuation);
                 accepted += 1;
             }
