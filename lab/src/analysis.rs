@@ -1,27 +1,33 @@
-//! Metrics of a θ(t) trace and the discrete-theory overlay.
+//! Metrics of a θ(t) trace and the discrete-theory overlay, for one joint or several.
 //!
-//! A [`Trace`] is what both a bag and an in-process run reduce to: samples `θ[k]` at `t_k`, the
-//! actuator torque held during `[t_k, t_k + h)`, who was in charge when, and the impulses.
+//! A [`Trace`] is what both a bag and an in-process run reduce to: samples `q[k]` (every joint)
+//! at `t_k`, the actuator torques held during `[t_k, t_k + h)`, who was in charge when, and the
+//! impulses.
 //!
 //! # Definitions
+//! Metrics are per joint ([`metrics_of`]; [`metrics`] is the first joint's).
+//!
 //! * **peak** — the largest `|θ|` at or after the first impulse, and when.
 //! * **settle time** — measured from the first impulse: the earliest time after which `|θ|`
 //!   stays below the threshold (default [`SETTLE_RAD`] = 0.01 rad) until the end of the trace;
 //!   `None` if the last sample is still above it.
 //! * **stable** — the run did not diverge and `|θ|` is below the threshold over the whole final
 //!   second (or final 20 % of the trace when that is shorter).
-//! * **theory overlay** — for each impulse, [`control::theory::predict`] for the law in charge at
-//!   the impulse tick, with that impulse at tick 0 and `θ[0]` = the measured θ (the prediction
-//!   assumes θ̇ = 0 there; the measured θ̇ is reported). It covers the ticks until the next
-//!   impulse, the next controller switch or the end. The deviation ODE − theory is taken tick by
-//!   tick over that window while the theory's `|θ|` ≤ [`LINEAR_LIMIT_RAD`]: RMS and peak `|Δθ|`.
-//!   The impulse is scaled by [`Trace::impulse_gain`] (1 for the ankle; for the falling body
-//!   the impulse is an external torque on the leg, not the hip's torque pair, see
-//!   [`crate::run::impulse_gain`]).
+//! * **theory overlay** — for each impulse, [`control::theory::predict_joints`] (the discrete
+//!   model, MIMO for several joints) for the law in charge at the impulse tick, with that
+//!   impulse at tick 0 and `q[0]` = the measured angles (the prediction assumes `q̇ = 0` there;
+//!   the measured rates are reported). It covers the ticks until the next impulse, the next
+//!   controller switch or the end. The deviation ODE − theory is taken tick by tick, per joint,
+//!   over that window while every joint's theory `|θ|` ≤ [`LINEAR_LIMIT_RAD`]: RMS and peak
+//!   `|Δθ|`. The impulse enters as its generalised forces [`TraceImpulse::joint_forces_nm`]
+//!   ([`crate::run::impulse_forces`]: the torque for the ankle; for the falling body the impulse
+//!   is an external torque on the leg, not the hip's torque pair; for the leg `[T, T]` on the
+//!   upper link, `[T, 0]` on the lower).
 
-use control::law::{Law, LawParams};
-use control::model::Plant;
-use control::theory::{predict, Prediction, PredictionSpec};
+use control::law::{JointsParams, Law};
+use control::model::DesignModel;
+use control::theory::{predict_joints, JointsPrediction, JointsPredictionSpec};
+use control::Joints;
 
 use crate::run::RunResult;
 
@@ -33,19 +39,54 @@ pub const SETTLE_RAD: f64 = 0.01;
 /// ground is near (a diverging open-loop theory would otherwise dominate every number).
 pub const LINEAR_LIMIT_RAD: f64 = 0.3;
 
-/// One sample of a trace.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// One sample of a trace, every joint in [`Trace::joints`] order.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceSample {
     /// Sim time t_k (s).
     pub t_s: f64,
-    /// θ[k] (rad).
-    pub theta_rad: f64,
-    /// θ̇[k] (rad/s).
-    pub omega_rad_s: f64,
-    /// Actuator torque held during `[t_k, t_k + h)` (N·m); `None` if unknown (last bag sample).
-    pub torque_nm: Option<f64>,
+    /// q[k] per joint (rad).
+    pub position_rad: Joints,
+    /// q̇[k] per joint (rad/s).
+    pub velocity_rad_s: Joints,
+    /// Actuator torques held during `[t_k, t_k + h)` (N·m); `None` if unknown (last bag sample).
+    pub torque_nm: Option<Joints>,
     /// Ground penetration during the tick (m), if known.
     pub penetration_m: Option<f64>,
+}
+
+impl TraceSample {
+    /// A one-joint sample at `t_s` with angle `theta_rad`, at rest otherwise.
+    pub fn one(t_s: f64, theta_rad: f64) -> Self {
+        TraceSample {
+            t_s,
+            position_rad: Joints::one(theta_rad),
+            velocity_rad_s: Joints::one(0.0),
+            torque_nm: None,
+            penetration_m: None,
+        }
+    }
+
+    /// θ[k] of the first joint (rad).
+    pub fn theta_rad(&self) -> f64 {
+        self.position_rad[0]
+    }
+
+    /// θ̇[k] of the first joint (rad/s).
+    pub fn omega_rad_s(&self) -> f64 {
+        self.velocity_rad_s[0]
+    }
+}
+
+/// An impulse: a torque on a link for one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceImpulse {
+    /// When (s, the start of its tick).
+    pub t_s: f64,
+    /// The torque about the joint axis (N·m), as sent.
+    pub torque_nm: f64,
+    /// Its generalised force on each joint (N·m), what the theory adds to the law's torque
+    /// ([`crate::run::impulse_forces`]).
+    pub joint_forces_nm: Joints,
 }
 
 /// A controller in charge over `[from_s, to_s)`.
@@ -59,38 +100,36 @@ pub struct Span {
     pub name: String,
     /// The law, when the name is (or maps to) one; `None` → no theory for this span.
     pub law: Option<Law>,
-    /// The parameters the theory uses for it.
-    pub params: LawParams,
+    /// The parameters the theory uses for it (the trace's plant and period).
+    pub params: JointsParams,
 }
 
-/// A θ(t) record from a bag or a run.
+/// A θ(t) record of one or several joints from a bag or a run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
     /// What it is (bag path or run description), for titles.
     pub source: String,
-    /// Joint name ("ankle" / "hip").
-    pub joint: String,
+    /// Joint names, in state order (`[ankle]`, `[hip]`, `[ankle, hip]`).
+    pub joints: Vec<String>,
     /// Control period h (s).
     pub period_s: f64,
-    /// The linear plant for the theory.
-    pub plant: Plant,
     /// Samples in time order.
     pub samples: Vec<TraceSample>,
     /// Controllers in charge, in time order.
     pub in_charge: Vec<Span>,
-    /// Impulses `(t_s, torque N·m about the joint axis)`, in time order.
-    pub impulses: Vec<(f64, f64)>,
+    /// Impulses, in time order.
+    pub impulses: Vec<TraceImpulse>,
     /// Whether the impulses were inferred from the trace (no `/impulse`, no flag).
     pub impulses_inferred: bool,
     /// Set when the run diverged (stopped early).
     pub diverged: Option<String>,
-    /// Factor applied to the impulses in the theory ([`crate::run::impulse_gain`]).
-    pub impulse_gain: f64,
+    /// Generalised force per joint of 1 N·m on the default link ([`crate::run::impulse_gain`]).
+    pub impulse_gain: Joints,
 }
 
 impl Trace {
     /// The trace of an in-process run.
-    pub fn from_run(run: &RunResult, source: impl Into<String>, joint: &str) -> Trace {
+    pub fn from_run(run: &RunResult, source: impl Into<String>) -> Trace {
         let h = run.period_s;
         let end = run.samples.last().map_or(0.0, |s| s.t_s);
         let in_charge = run
@@ -105,25 +144,25 @@ impl Trace {
                     .map_or(end, |n| n.from_tick as f64 * h),
                 name: c.name.clone(),
                 law: Some(c.law),
-                params: c.params,
+                params: c.params.clone(),
             })
             .filter(|s| s.from_s <= end)
             .collect();
         let n = run.samples.len();
+        let gain = run.impulse_gain;
         Trace {
             source: source.into(),
-            joint: joint.to_string(),
+            joints: run.joint_names.clone(),
             period_s: h,
-            plant: run.plant,
             samples: run
                 .samples
                 .iter()
                 .enumerate()
                 .map(|(i, s)| TraceSample {
                     t_s: s.t_s,
-                    theta_rad: s.theta_rad,
-                    omega_rad_s: s.omega_rad_s,
-                    torque_nm: (i + 1 < n).then_some(s.torque_nm),
+                    position_rad: s.position_rad,
+                    velocity_rad_s: s.velocity_rad_s,
+                    torque_nm: (i + 1 < n).then_some(s.applied_torque_nm),
                     penetration_m: Some(s.penetration_m),
                 })
                 .collect(),
@@ -131,7 +170,17 @@ impl Trace {
             impulses: run
                 .impulses
                 .iter()
-                .map(|(k, v)| (*k as f64 * h, *v))
+                .map(|(k, v)| {
+                    let mut f = gain;
+                    for x in f.as_mut_slice() {
+                        *x *= *v;
+                    }
+                    TraceImpulse {
+                        t_s: *k as f64 * h,
+                        torque_nm: *v,
+                        joint_forces_nm: f,
+                    }
+                })
                 .collect(),
             impulses_inferred: false,
             diverged: run.diverged.as_ref().map(|d| d.reason.clone()),
@@ -158,7 +207,7 @@ impl Trace {
     pub fn start_s(&self) -> f64 {
         self.impulses
             .first()
-            .map(|i| i.0)
+            .map(|i| i.t_s)
             .or(self.samples.first().map(|s| s.t_s))
             .unwrap_or(0.0)
     }
@@ -188,9 +237,21 @@ pub fn metrics_rel(trace: &Trace, frac: f64) -> Metrics {
     metrics(trace, (frac * peak).max(1e-12))
 }
 
-/// Metrics of `trace` with settle threshold `settle_rad`.
+/// Metrics of the first joint of `trace` with settle threshold `settle_rad`.
 pub fn metrics(trace: &Trace, settle_rad: f64) -> Metrics {
+    metrics_of(trace, 0, settle_rad)
+}
+
+/// Metrics of joint `joint` of `trace` with settle threshold `settle_rad`.
+pub fn metrics_of(trace: &Trace, joint: usize, settle_rad: f64) -> Metrics {
     let from = trace.start_s();
+    let q = |s: &TraceSample| {
+        s.position_rad
+            .as_slice()
+            .get(joint)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
     let eps = trace.period_s * 0.25;
     let after: Vec<&TraceSample> = trace
         .samples
@@ -199,19 +260,19 @@ pub fn metrics(trace: &Trace, settle_rad: f64) -> Metrics {
         .collect();
     let (mut peak, mut peak_t) = (0.0f64, from);
     for s in &after {
-        if s.theta_rad.abs() > peak || !s.theta_rad.is_finite() {
-            peak = s.theta_rad.abs();
+        if q(s).abs() > peak || !q(s).is_finite() {
+            peak = q(s).abs();
             peak_t = s.t_s;
         }
     }
-    let last = after.last().map_or(0.0, |s| s.theta_rad.abs());
+    let last = after.last().map_or(0.0, |s| q(s).abs());
     let settle = if last >= settle_rad || !last.is_finite() {
         None
     } else {
         // Earliest index after which everything stays below.
         let mut idx = after.len();
         for (i, s) in after.iter().enumerate().rev() {
-            if s.theta_rad.abs() >= settle_rad {
+            if q(s).abs() >= settle_rad {
                 break;
             }
             idx = i;
@@ -225,7 +286,7 @@ pub fn metrics(trace: &Trace, settle_rad: f64) -> Metrics {
         && after
             .iter()
             .filter(|s| s.t_s >= end - tail - eps)
-            .all(|s| s.theta_rad.abs() < settle_rad);
+            .all(|s| q(s).abs() < settle_rad);
     Metrics {
         peak_abs_theta_rad: peak,
         peak_t_s: peak_t,
@@ -264,19 +325,30 @@ pub struct Overlay {
     pub compared_to_s: f64,
     /// The impulse (N·m, held one tick).
     pub impulse_nm: f64,
-    /// Measured θ̇ at the window start (the prediction assumes 0), rad/s.
-    pub omega0_rad_s: f64,
+    /// Measured q̇ per joint at the window start (the prediction assumes 0), rad/s.
+    pub omega0_rad_s: Joints,
     /// The prediction (ticks from the window start).
-    pub prediction: Prediction,
-    /// `(t_s, θ_theory)` over the window, absolute time.
-    pub points: Vec<(f64, f64)>,
-    /// ODE − theory over the window.
-    pub deviation: Deviation,
+    pub prediction: JointsPrediction,
+    /// Per joint, `(t_s, θ_theory)` over the window, absolute time.
+    pub points: Vec<Vec<(f64, f64)>>,
+    /// Per joint, ODE − theory over the window.
+    pub deviation: Vec<Deviation>,
 }
 
-/// Compare `trace` against `theory` points `(t, θ)` tick by tick (matching `round(t/h)`), only
-/// over `[from_s, to_s]`.
+/// Compare the first joint of `trace` against `theory` points `(t, θ)` tick by tick (matching
+/// `round(t/h)`), only over `[from_s, to_s]`.
 pub fn deviation(trace: &Trace, theory: &[(f64, f64)], from_s: f64, to_s: f64) -> Deviation {
+    deviation_of(trace, 0, theory, from_s, to_s)
+}
+
+/// [`deviation`] of joint `joint`.
+pub fn deviation_of(
+    trace: &Trace,
+    joint: usize,
+    theory: &[(f64, f64)],
+    from_s: f64,
+    to_s: f64,
+) -> Deviation {
     let base = trace.samples.first().map_or(0, |s| trace.tick(s.t_s));
     let mut by_tick: Vec<Option<f64>> = Vec::new();
     for s in &trace.samples {
@@ -284,7 +356,7 @@ pub fn deviation(trace: &Trace, theory: &[(f64, f64)], from_s: f64, to_s: f64) -
         if k >= by_tick.len() {
             by_tick.resize(k + 1, None);
         }
-        by_tick[k] = Some(s.theta_rad);
+        by_tick[k] = s.position_rad.as_slice().get(joint).copied();
     }
     let eps = trace.period_s * 0.25;
     let (mut sum, mut n, mut peak, mut peak_t) = (0.0, 0usize, 0.0f64, from_s);
@@ -323,17 +395,23 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
     let end = last.t_s;
     let h = trace.period_s;
     let eps = h * 0.25;
-    let mut starts: Vec<(f64, f64)> = trace.impulses.clone();
+    let nj = trace.joints.len();
+    let mut starts: Vec<TraceImpulse> = trace.impulses.clone();
     if starts.is_empty() {
-        if let Some(first) = trace.samples.first() {
-            starts.push((first.t_s, 0.0));
+        if let (Some(first), Ok(zero)) = (trace.samples.first(), Joints::filled(nj, 0.0)) {
+            starts.push(TraceImpulse {
+                t_s: first.t_s,
+                torque_nm: 0.0,
+                joint_forces_nm: zero,
+            });
         }
     }
-    for (i, &(t0, imp)) in starts.iter().enumerate() {
+    for (i, imp) in starts.iter().enumerate() {
+        let t0 = imp.t_s;
         if t0 > end + eps {
             continue;
         }
-        let next_imp = starts.get(i + 1).map_or(end, |n| n.0);
+        let next_imp = starts.get(i + 1).map_or(end, |n| n.t_s);
         let next_switch = trace
             .in_charge
             .iter()
@@ -353,48 +431,66 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
             continue;
         };
         let k0 = trace.tick(t0);
-        let at = trace
-            .samples
-            .iter()
-            .find(|s| trace.tick(s.t_s) == k0)
-            .copied()
-            .unwrap_or_default();
-        let params = LawParams {
-            plant: trace.plant,
-            period_s: h,
-            ..span.params
+        let at = trace.samples.iter().find(|s| trace.tick(s.t_s) == k0);
+        let (theta0, omega0) = match at {
+            Some(s) => (s.position_rad, s.velocity_rad_s),
+            None => match Joints::filled(nj, 0.0) {
+                Ok(z) => (z, z),
+                Err(e) => {
+                    notes.push(format!("no theory from t = {t0:.3} s: {e}"));
+                    continue;
+                }
+            },
         };
-        let spec = PredictionSpec {
+        let params = JointsParams {
+            period_s: h,
+            ..span.params.clone()
+        };
+        let spec = JointsPredictionSpec {
             law,
             params,
-            impulse_nm: imp * trace.impulse_gain,
+            impulse_nm: imp.joint_forces_nm,
             seconds: (to - t0).max(0.0),
             delay_ticks: 0,
-            theta0_rad: at.theta_rad,
+            theta0_rad: theta0,
         };
-        match predict(&spec) {
+        match predict_joints(&spec) {
             Ok(prediction) => {
-                let points: Vec<(f64, f64)> = prediction
+                let points: Vec<Vec<(f64, f64)>> = (0..prediction.joints)
+                    .map(|j| {
+                        prediction
+                            .samples
+                            .iter()
+                            .map(|s| (k0 as f64 * h + s.t_s, s.position_rad[j]))
+                            .collect()
+                    })
+                    .collect();
+                let compared_to = prediction
                     .samples
                     .iter()
-                    .map(|s| (k0 as f64 * h + s.t_s, s.theta_rad))
-                    .collect();
-                let compared_to = points
+                    .find(|s| {
+                        s.position_rad
+                            .as_slice()
+                            .iter()
+                            .any(|q| q.abs() > LINEAR_LIMIT_RAD)
+                    })
+                    .map_or(to, |s| (k0 as f64 * h + s.t_s - h).max(t0));
+                let deviation = points
                     .iter()
-                    .find(|p| p.1.abs() > LINEAR_LIMIT_RAD)
-                    .map_or(to, |p| (p.0 - h).max(t0));
-                let dev = deviation(trace, &points, t0, compared_to.min(to));
+                    .enumerate()
+                    .map(|(j, p)| deviation_of(trace, j, p, t0, compared_to.min(to)))
+                    .collect();
                 out.push(Overlay {
                     name: span.name.clone(),
                     law,
                     from_s: t0,
                     to_s: to,
                     compared_to_s: compared_to.min(to),
-                    impulse_nm: imp,
-                    omega0_rad_s: at.omega_rad_s,
+                    impulse_nm: imp.torque_nm,
+                    omega0_rad_s: omega0,
                     prediction,
                     points,
-                    deviation: dev,
+                    deviation,
                 });
             }
             Err(e) => notes.push(format!(
@@ -404,8 +500,8 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
         }
     }
     for sp in &trace.in_charge {
-        let covered = starts.iter().any(|&(t0, _)| (t0 - sp.from_s).abs() < eps);
-        let after_first = starts.first().is_some_and(|f| sp.from_s > f.0 + eps);
+        let covered = starts.iter().any(|i| (i.t_s - sp.from_s).abs() < eps);
+        let after_first = starts.first().is_some_and(|f| sp.from_s > f.t_s + eps);
         if after_first && !covered && sp.from_s < end - eps {
             notes.push(format!(
                 "no theory from the switch to '{}' at t = {:.3} s (a prediction starts at an impulse, from rest)",
@@ -416,16 +512,22 @@ pub fn overlays(trace: &Trace) -> (Vec<Overlay>, Vec<String>) {
     (out, notes)
 }
 
-/// Combined deviation of all overlays (RMS over all compared ticks, overall peak).
+/// Combined deviation of the first joint over all overlays (RMS over all compared ticks,
+/// overall peak).
 pub fn total_deviation(overlays: &[Overlay]) -> Deviation {
+    total_deviation_of(overlays, 0)
+}
+
+/// [`total_deviation`] of joint `joint`.
+pub fn total_deviation_of(overlays: &[Overlay], joint: usize) -> Deviation {
     let mut d = Deviation::default();
     let mut sum = 0.0;
-    for o in overlays {
-        sum += o.deviation.rms_rad.powi(2) * o.deviation.ticks as f64;
-        d.ticks += o.deviation.ticks;
-        if o.deviation.peak_rad > d.peak_rad {
-            d.peak_rad = o.deviation.peak_rad;
-            d.peak_t_s = o.deviation.peak_t_s;
+    for od in overlays.iter().filter_map(|o| o.deviation.get(joint)) {
+        sum += od.rms_rad.powi(2) * od.ticks as f64;
+        d.ticks += od.ticks;
+        if od.peak_rad > d.peak_rad {
+            d.peak_rad = od.peak_rad;
+            d.peak_t_s = od.peak_t_s;
         }
     }
     if d.ticks > 0 {
@@ -444,15 +546,50 @@ pub fn in_charge_text(trace: &Trace) -> String {
         .join(", ")
 }
 
-/// The readable text summary `plot` prints.
-pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> String {
+/// `θ` for one joint, `θ_<name>` for several (labels in summaries and figures).
+pub fn theta_label(trace: &Trace, joint: usize) -> String {
+    if trace.joints.len() == 1 {
+        "θ".to_string()
+    } else {
+        format!("θ_{}", trace.joints.get(joint).map_or("?", String::as_str))
+    }
+}
+
+/// A gain `K` for a summary: `[k₁, k₂]` for one joint, `[[…], […]]` for several (3 decimals).
+pub fn gain_text(k: &[Vec<f64>]) -> String {
+    let row = |r: &Vec<f64>| {
+        format!(
+            "[{}]",
+            r.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    match k {
+        [one] => row(one),
+        rows => format!("[{}]", rows.iter().map(row).collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// The readable text summary `plot` prints; `m` holds the metrics of each joint, in order.
+pub fn summary(trace: &Trace, m: &[Metrics], ov: &[Overlay], notes: &[String]) -> String {
     let mut s = String::new();
     let t0 = trace.samples.first().map_or(0.0, |x| x.t_s);
     let t1 = trace.samples.last().map_or(0.0, |x| x.t_s);
+    let joints = match trace.joints.as_slice() {
+        [one] => format!("joint '{one}'"),
+        many => format!(
+            "joints {}",
+            many.iter()
+                .map(|j| format!("'{j}'"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
     s.push_str(&format!(
-        "{}: joint '{}', {} samples, t = {:.3}–{:.3} s at {:.1} Hz\n",
+        "{}: {joints}, {} samples, t = {:.3}–{:.3} s at {:.1} Hz\n",
         trace.source,
-        trace.joint,
         trace.samples.len(),
         t0,
         t1,
@@ -461,10 +598,12 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
     if trace.impulses.is_empty() {
         s.push_str("  impulse:      none\n");
     }
-    for (t, v) in &trace.impulses {
-        let who = trace.in_charge_at(*t).map_or("?", |x| x.name.as_str());
+    for i in &trace.impulses {
+        let who = trace.in_charge_at(i.t_s).map_or("?", |x| x.name.as_str());
         s.push_str(&format!(
-            "  impulse:      {v:+.3} N·m for one tick at t = {t:.3} s ({who} in charge){}\n",
+            "  impulse:      {:+.3} N·m for one tick at t = {:.3} s ({who} in charge){}\n",
+            i.torque_nm,
+            i.t_s,
             if trace.impulses_inferred {
                 ", inferred from the trace"
             } else {
@@ -472,53 +611,108 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
             }
         ));
     }
-    let who_peak = trace
-        .in_charge_at(m.peak_t_s)
-        .map_or("?", |x| x.name.as_str());
-    s.push_str(&format!(
-        "  peak |θ|:     {:.4} rad ({:.2}°) at t = {:.3} s, {} in charge\n",
-        m.peak_abs_theta_rad,
-        m.peak_abs_theta_rad.to_degrees(),
-        m.peak_t_s,
-        who_peak
-    ));
-    match m.settle_time_s {
-        Some(ts) => {
-            let at = trace.start_s() + ts;
-            let who = trace.in_charge_at(at).map_or("?", |x| x.name.as_str());
-            s.push_str(&format!(
-                "  settled:      |θ| < {} rad from t = {:.3} s ({:.3} s after the impulse), {} in charge\n",
-                m.settle_rad, at, ts, who
-            ));
+    let several = trace.joints.len() > 1;
+    for (j, m) in m.iter().enumerate() {
+        // Pad the label so the values line up with the one-joint layout.
+        let th = theta_label(trace, j);
+        let lead = |what: &str| {
+            let label = format!("{what}:");
+            if label.chars().count() < 14 {
+                format!("  {label:<14}")
+            } else {
+                format!("  {label} ")
+            }
+        };
+        let who_peak = trace
+            .in_charge_at(m.peak_t_s)
+            .map_or("?", |x| x.name.as_str());
+        s.push_str(&format!(
+            "{}{:.4} rad ({:.2}°) at t = {:.3} s, {} in charge\n",
+            lead(&format!("peak |{th}|")),
+            m.peak_abs_theta_rad,
+            m.peak_abs_theta_rad.to_degrees(),
+            m.peak_t_s,
+            who_peak
+        ));
+        let settled = if several {
+            format!("settled {}", trace.joints[j])
+        } else {
+            "settled".to_string()
+        };
+        match m.settle_time_s {
+            Some(ts) => {
+                let at = trace.start_s() + ts;
+                let who = trace.in_charge_at(at).map_or("?", |x| x.name.as_str());
+                s.push_str(&format!(
+                    "{}|{th}| < {} rad from t = {:.3} s ({:.3} s after the impulse), {} in charge\n",
+                    lead(&settled),
+                    m.settle_rad,
+                    at,
+                    ts,
+                    who
+                ));
+            }
+            None => s.push_str(&format!(
+                "{}no — |{th}| = {:.4} rad at the end (threshold {} rad)\n",
+                lead(&settled),
+                m.final_abs_theta_rad,
+                m.settle_rad
+            )),
         }
-        None => s.push_str(&format!(
-            "  settled:      no — |θ| = {:.4} rad at the end (threshold {} rad)\n",
-            m.final_abs_theta_rad, m.settle_rad
-        )),
     }
+    let stable = m.iter().all(|m| m.stable);
     s.push_str(&format!(
         "  stable:       {}\n",
-        if m.stable { "yes" } else { "no" }
+        if stable { "yes" } else { "no" }
     ));
     s.push_str(&format!("  in charge:    {}\n", in_charge_text(trace)));
     if let Some(d) = &trace.diverged {
         s.push_str(&format!("  diverged:     {d}\n"));
     }
     for o in ov {
-        let k = o.prediction.k.map_or(String::new(), |k| {
-            format!(", K = [{:.3}, {:.3}]", k[0], k[1])
-        });
+        let k = o
+            .prediction
+            .k
+            .as_ref()
+            .map_or(String::new(), |k| format!(", K = {}", gain_text(k)));
+        let design = match o.prediction.design_model {
+            DesignModel::Zoh => String::new(),
+            DesignModel::Ode => format!(
+                ", design model ode ({} step{})",
+                o.prediction.design_substeps,
+                if o.prediction.design_substeps == 1 {
+                    ""
+                } else {
+                    "s"
+                }
+            ),
+        };
+        let devs: Vec<String> = o
+            .deviation
+            .iter()
+            .enumerate()
+            .map(|(j, d)| {
+                let who = if several {
+                    format!("{} ", trace.joints[j])
+                } else {
+                    String::new()
+                };
+                format!(
+                    "{who}RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s",
+                    d.rms_rad, d.peak_rad, d.peak_t_s
+                )
+            })
+            .collect();
         s.push_str(&format!(
-            "  theory:       {} ({}{}, |λ|max = {:.4}) {:.3}–{:.3} s: ODE − theory RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s\n",
+            "  theory:       {} ({}{}{}, |λ|max = {:.4}) {:.3}–{:.3} s: ODE − theory {}\n",
             o.name,
             o.law,
             k,
+            design,
             o.prediction.spectral_radius,
             o.from_s,
             o.compared_to_s,
-            o.deviation.rms_rad,
-            o.deviation.peak_rad,
-            o.deviation.peak_t_s
+            devs.join("; ")
         ));
         if o.compared_to_s < o.to_s - 1e-9 {
             s.push_str(&format!(
@@ -526,16 +720,31 @@ pub fn summary(trace: &Trace, m: &Metrics, ov: &[Overlay], notes: &[String]) -> 
                 o.compared_to_s
             ));
         }
-        if (trace.impulse_gain - 1.0).abs() > 1e-12 {
+        if !several && (trace.impulse_gain[0] - 1.0).abs() > 1e-12 {
             s.push_str(&format!(
                 "                (impulse scaled by {:.4} in the theory: an external torque on the leg, not the hip pair)\n",
-                trace.impulse_gain
+                trace.impulse_gain[0]
             ));
         }
-        if o.omega0_rad_s.abs() > 1e-6 {
+        let moving: Vec<String> = o
+            .omega0_rad_s
+            .as_slice()
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| w.abs() > 1e-6)
+            .map(|(j, w)| {
+                let rate = if several {
+                    format!("θ̇_{}", trace.joints[j])
+                } else {
+                    "θ̇".to_string()
+                };
+                format!("{rate} = {w:.4} rad/s")
+            })
+            .collect();
+        if !moving.is_empty() {
             s.push_str(&format!(
-                "                (θ̇ = {:.4} rad/s at the window start; the prediction assumes 0)\n",
-                o.omega0_rad_s
+                "                ({} at the window start; the prediction assumes 0)\n",
+                moving.join(", ")
             ));
         }
     }
@@ -552,23 +761,22 @@ mod tests {
     fn trace(theta: &[f64]) -> Trace {
         Trace {
             source: "t".into(),
-            joint: "ankle".into(),
+            joints: vec!["ankle".into()],
             period_s: 0.1,
-            plant: Plant::default(),
             samples: theta
                 .iter()
                 .enumerate()
-                .map(|(i, &th)| TraceSample {
-                    t_s: i as f64 * 0.1,
-                    theta_rad: th,
-                    ..Default::default()
-                })
+                .map(|(i, &th)| TraceSample::one(i as f64 * 0.1, th))
                 .collect(),
             in_charge: vec![],
-            impulses: vec![(0.0, 1.0)],
+            impulses: vec![TraceImpulse {
+                t_s: 0.0,
+                torque_nm: 1.0,
+                joint_forces_nm: Joints::one(1.0),
+            }],
             impulses_inferred: false,
             diverged: None,
-            impulse_gain: 1.0,
+            impulse_gain: Joints::one(1.0),
         }
     }
 

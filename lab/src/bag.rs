@@ -7,32 +7,40 @@
 //! short (a killed recorder) is read up to the damage, with a warning.
 //!
 //! # From messages to a [`Trace`]
-//! * θ, θ̇ come from `/joint_states` `position[0]`, `velocity[0]`, time from the header stamp
+//! * The joints are the `name`s of the first `/joint_states` (`[ankle]`, `[hip]` or
+//!   `[ankle, hip]`: the scenario, unless `--scenario` says otherwise); a message with another set
+//!   of names is left out, one whose names are the same in another order is reordered.
+//! * q, q̇ come from `/joint_states` `position`, `velocity`, time from the header stamp
 //!   (sim time). Lockstep republishes a state when it retries, so duplicate stamps keep the last.
-//! * The sim publishes in `effort[0]` the torque applied during the tick that *led* to the state,
+//! * The sim publishes in `effort` the torques applied during the tick that *led* to the state,
 //!   so the torque held over `[t_k, t_k + h)` is the effort of the message stamped `t_{k+1}`.
 //! * `/active_controller` carries no stamp: the sim publishes it just before the first state the
 //!   new controller answers, so a change is placed at the stamp of the first `/joint_states`
 //!   logged at or after it.
 //! * `/impulse` is applied during the tick whose state was the last one logged before it; its
-//!   torque about the joint axis is `torque.y` (the joints turn about +y).
+//!   torque about the joint axis is `torque.y` (the joints turn about +y), on the link its
+//!   `header.frame_id` names (empty or `world`: the top link), entering the theory as that
+//!   link's generalised forces ([`crate::run::impulse_forces`]); one naming no link of the
+//!   scenario was refused by the sim and is left out.
 //! * Without `/impulse` (impulses scheduled with `sim_node --impulse-at` are not published) and
-//!   without `--impulse-at` given to `plot`, the first impulse is *inferred*: the first tick
-//!   where a trace that starts at rest departs from rest, with the torque that explains the jump
-//!   in θ̇ through the ZOH model (`Δθ̇ = B_d[1]·(u + gain·impulse)` plus the free response, with
-//!   the gain of [`crate::run::impulse_gain`]).
+//!   without `--impulse-at` given to `plot`, the first impulse of a one-joint trace is
+//!   *inferred*: the first tick where a trace that starts at rest departs from rest, with the
+//!   torque that explains the jump in θ̇ through the ZOH model
+//!   (`Δθ̇ = B_d[1]·(u + gain·impulse)` plus the free response, with the gain of
+//!   [`crate::run::impulse_gain`]). Several joints are not inferred (give `--impulse-at`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use control::law::{Law, LawParams};
 use control::model::Plant;
+use control::{Joints, ScenarioKind};
 use mcap::MessageStream;
 use msgs::{JointState, StringMsg, WrenchStamped};
-use sim_core::{AnkleConfig, FallingBodyConfig, ScenarioConfig};
+use sim_core::ScenarioConfig;
 
-use crate::analysis::{Span, Trace, TraceSample};
-use crate::run::{plant_of, Impulse};
+use crate::analysis::{Span, Trace, TraceImpulse, TraceSample};
+use crate::run::{impulse_forces, joints_params, plant_of, Impulse};
 use crate::{LabError, Result};
 
 /// One `/joint_states` message.
@@ -42,14 +50,14 @@ pub struct JointStateMsg {
     pub log_ns: u64,
     /// Header stamp (s, sim time).
     pub t_s: f64,
-    /// Joint name (first entry).
-    pub joint: String,
-    /// θ (rad).
-    pub position: f64,
-    /// θ̇ (rad/s).
-    pub velocity: f64,
-    /// Applied torque of the tick that led here (N·m).
-    pub effort: f64,
+    /// Joint names.
+    pub names: Vec<String>,
+    /// q per joint (rad).
+    pub position: Vec<f64>,
+    /// q̇ per joint (rad/s; NaN where missing).
+    pub velocity: Vec<f64>,
+    /// Applied torque per joint of the tick that led here (N·m; 0 where missing).
+    pub effort: Vec<f64>,
 }
 
 /// One `/active_controller` message.
@@ -68,6 +76,8 @@ pub struct ImpulseMsg {
     pub log_ns: u64,
     /// World-frame torque (N·m).
     pub torque: [f64; 3],
+    /// `header.frame_id`: the link pushed (empty or `world`: the default link).
+    pub link: String,
 }
 
 /// The decoded content of a bag.
@@ -153,14 +163,26 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
             let ok = match topic {
                 msgs::topics::JOINT_STATES => match msgs::cdr::decode::<JointState>(&m.data) {
                     Ok(js) => {
-                        if let (Some(p), Some(name)) = (js.position.first(), js.name.first()) {
+                        // A state without positions or with mismatched lengths is not one
+                        // the sim publishes: left out.
+                        let n = js.name.len();
+                        let well_formed = n > 0
+                            && js.position.len() == n
+                            && js.velocity.len() <= n
+                            && js.effort.len() <= n;
+                        if well_formed {
+                            let per_joint = |v: &[f64], missing: f64| -> Vec<f64> {
+                                (0..n)
+                                    .map(|i| v.get(i).copied().unwrap_or(missing))
+                                    .collect()
+                            };
                             bag.joint_states.push(JointStateMsg {
                                 log_ns: m.log_time,
                                 t_s: js.header.stamp.as_secs_f64(),
-                                joint: name.clone(),
-                                position: *p,
-                                velocity: js.velocity.first().copied().unwrap_or(f64::NAN),
-                                effort: js.effort.first().copied().unwrap_or(0.0),
+                                velocity: per_joint(&js.velocity, f64::NAN),
+                                effort: per_joint(&js.effort, 0.0),
+                                names: js.name,
+                                position: js.position,
                             });
                         }
                         true
@@ -183,6 +205,7 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
                         bag.impulses.push(ImpulseMsg {
                             log_ns: m.log_time,
                             torque: [t.x, t.y, t.z],
+                            link: w.header.frame_id,
                         });
                         true
                     }
@@ -210,9 +233,10 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
 /// How to interpret a bag for the theory.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TraceOptions {
-    /// Plant; `None` = from the joint name with the paper's default scenario
-    /// (`ankle` → physical ankle, `hip` → the default falling body's `b`).
-    pub plant: Option<Plant>,
+    /// The scenario the bag was recorded from, whose plant the theory uses; `None` = the default
+    /// scenario of the joint names (`[ankle]` → the physical ankle, `[hip]` → the default falling
+    /// body's `b`, `[ankle, hip]` → the default leg).
+    pub scenario: Option<ScenarioConfig>,
     /// Parameters for every law's theory (K of `gains`, Q/R of `lqr`, …).
     pub params: LawParams,
     /// Controller name → law, for names that are not law names.
@@ -221,19 +245,27 @@ pub struct TraceOptions {
     pub law: Option<Law>,
     /// Impulses to use instead of `/impulse` / inference.
     pub impulses: Option<Vec<Impulse>>,
-    /// Joint to plot (default: the first one seen).
+    /// Joint to plot in a bag of one-joint states with several joint names (default: those of
+    /// the first message).
     pub joint: Option<String>,
 }
 
-/// The default plant for a joint name.
+/// The default scenario of a set of joint names (in state order).
+pub fn default_scenario(joints: &[String]) -> Result<ScenarioConfig> {
+    ScenarioKind::ALL
+        .into_iter()
+        .find(|k| k.joint_names().iter().eq(joints.iter()))
+        .map(ScenarioConfig::default_for)
+        .ok_or_else(|| {
+            LabError::input(format!(
+                "unknown joints {joints:?}: pass --scenario ankle|falling_body|leg"
+            ))
+        })
+}
+
+/// The default plant for a one-joint name.
 pub fn default_plant(joint: &str) -> Result<Plant> {
-    match joint {
-        msgs::joints::ANKLE => plant_of(&ScenarioConfig::Ankle(AnkleConfig::default())),
-        msgs::joints::HIP => plant_of(&ScenarioConfig::FallingBody(FallingBodyConfig::default())),
-        other => Err(LabError::input(format!(
-            "unknown joint '{other}': pass --scenario ankle|falling_body"
-        ))),
-    }
+    plant_of(&default_scenario(&[joint.to_string()])?)
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -248,12 +280,12 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 impl Bag {
     /// Reduce to a [`Trace`] (see the module docs).
     pub fn to_trace(&self, opt: &TraceOptions) -> Result<Trace> {
-        let joint = match &opt.joint {
-            Some(j) => j.clone(),
+        let joints: Vec<String> = match &opt.joint {
+            Some(j) => vec![j.clone()],
             None => self
                 .joint_states
                 .first()
-                .map(|m| m.joint.clone())
+                .map(|m| m.names.clone())
                 .ok_or_else(|| {
                     LabError::input(format!(
                         "bag {} has no /joint_states messages",
@@ -261,20 +293,50 @@ impl Bag {
                     ))
                 })?,
         };
-        let mut js: Vec<&JointStateMsg> = self
-            .joint_states
-            .iter()
-            .filter(|m| m.joint == joint)
-            .collect();
+        let nj = joints.len();
+        // Each message's values in `joints` order, when it has exactly these joints.
+        let in_order = |m: &JointStateMsg| -> Option<JointStateMsg> {
+            if m.names == joints {
+                return Some(m.clone());
+            }
+            if opt.joint.is_some() {
+                // The one-joint selection: the first name, as the sim publishes one joint.
+                return (m.names.first() == joints.first()).then(|| JointStateMsg {
+                    names: joints.clone(),
+                    position: m.position[..1].to_vec(),
+                    velocity: m.velocity[..1].to_vec(),
+                    effort: m.effort[..1].to_vec(),
+                    ..m.clone()
+                });
+            }
+            if m.names.len() != nj {
+                return None;
+            }
+            let idx: Option<Vec<usize>> = joints
+                .iter()
+                .map(|j| m.names.iter().position(|n| n == j))
+                .collect();
+            let idx = idx?;
+            let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect();
+            Some(JointStateMsg {
+                names: joints.clone(),
+                position: pick(&m.position),
+                velocity: pick(&m.velocity),
+                effort: pick(&m.effort),
+                ..m.clone()
+            })
+        };
+        let mut js: Vec<JointStateMsg> = self.joint_states.iter().filter_map(in_order).collect();
         if js.is_empty() {
             return Err(LabError::input(format!(
-                "bag {} has no /joint_states for joint '{joint}'",
-                self.path.display()
+                "bag {} has no /joint_states for joint '{}'",
+                self.path.display(),
+                joints.join("', '")
             )));
         }
         // By stamp; duplicates (lockstep retries) keep the last logged.
         js.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.log_ns.cmp(&b.log_ns)));
-        let mut uniq: Vec<&JointStateMsg> = Vec::with_capacity(js.len());
+        let mut uniq: Vec<JointStateMsg> = Vec::with_capacity(js.len());
         for m in js {
             match uniq.last_mut() {
                 Some(last) if (last.t_s - m.t_s).abs() < 1e-9 => *last = m,
@@ -283,30 +345,35 @@ impl Bag {
         }
         let period_s =
             median(uniq.windows(2).map(|w| w[1].t_s - w[0].t_s).collect()).unwrap_or(1.0 / 30.0);
-        let plant = match opt.plant {
-            Some(p) => p,
-            None => default_plant(&joint)?,
+        let scenario = match opt.scenario {
+            Some(s) => s,
+            None => default_scenario(&joints)?,
         };
-        let impulse_gain = if joint == msgs::joints::HIP {
-            crate::run::impulse_gain(&ScenarioConfig::FallingBody(FallingBodyConfig::default()))?
-        } else {
-            1.0
-        };
+        let names = scenario.kind().joint_names();
+        if !names.iter().eq(joints.iter()) {
+            return Err(LabError::input(format!(
+                "the bag's joints {joints:?} are not those of the scenario {} ({names:?})",
+                scenario.kind()
+            )));
+        }
+        let params = joints_params(&opt.params, &scenario, period_s)?;
+        let impulse_gain = crate::run::impulse_gain(&scenario)?;
+        let joints_of = |v: &[f64]| Joints::new(v).map_err(control::ControlError::from);
         let tick = |t: f64| (t / period_s).round() as i64;
-        let samples: Vec<TraceSample> = uniq
-            .iter()
-            .enumerate()
-            .map(|(i, m)| TraceSample {
+        let mut samples: Vec<TraceSample> = Vec::with_capacity(uniq.len());
+        for (i, m) in uniq.iter().enumerate() {
+            let torque_nm = match uniq.get(i + 1).filter(|n| tick(n.t_s) == tick(m.t_s) + 1) {
+                Some(n) => Some(joints_of(&n.effort)?),
+                None => None,
+            };
+            samples.push(TraceSample {
                 t_s: m.t_s,
-                theta_rad: m.position,
-                omega_rad_s: m.velocity,
-                torque_nm: uniq
-                    .get(i + 1)
-                    .filter(|n| tick(n.t_s) == tick(m.t_s) + 1)
-                    .map(|n| n.effort),
+                position_rad: joints_of(&m.position)?,
+                velocity_rad_s: joints_of(&m.velocity)?,
+                torque_nm,
                 penetration_m: None,
-            })
-            .collect();
+            });
+        }
         let end = samples.last().map_or(0.0, |s| s.t_s);
         let start = samples.first().map_or(0.0, |s| s.t_s);
 
@@ -347,39 +414,51 @@ impl Bag {
                 to_s: changes.get(i + 1).map_or(end, |n| n.0),
                 name: name.clone(),
                 law: law_for(name),
-                params: opt.params,
+                params: params.clone(),
             })
             .collect();
 
         // Impulses.
         let mut inferred = false;
-        let impulses: Vec<(f64, f64)> = if let Some(given) = &opt.impulses {
-            given
-                .iter()
-                .map(|i| (tick(i.at_s) as f64 * period_s, i.torque_nm))
-                .collect()
-        } else if !self.impulses.is_empty() {
-            self.impulses
-                .iter()
-                .map(|i| {
-                    let t = uniq
-                        .iter()
-                        .filter(|m| m.log_ns <= i.log_ns)
-                        .map(|m| m.t_s)
-                        .fold(start, f64::max);
-                    (t, i.torque[1])
-                })
-                .collect()
-        } else {
-            let found = infer_impulse(&samples, plant, period_s, impulse_gain);
-            inferred = found.is_some();
-            found.into_iter().collect()
+        let on_default = |t_s: f64, torque_nm: f64| -> Result<TraceImpulse> {
+            let joint_forces_nm = impulse_forces(&scenario, "", torque_nm)?
+                .ok_or_else(|| LabError::input("the scenario has no default link"))?;
+            Ok(TraceImpulse {
+                t_s,
+                torque_nm,
+                joint_forces_nm,
+            })
         };
+        let mut impulses: Vec<TraceImpulse> = Vec::new();
+        if let Some(given) = &opt.impulses {
+            for i in given {
+                impulses.push(on_default(tick(i.at_s) as f64 * period_s, i.torque_nm)?);
+            }
+        } else if !self.impulses.is_empty() {
+            for i in &self.impulses {
+                let t = uniq
+                    .iter()
+                    .filter(|m| m.log_ns <= i.log_ns)
+                    .map(|m| m.t_s)
+                    .fold(start, f64::max);
+                if let Some(f) = impulse_forces(&scenario, &i.link, i.torque[1])? {
+                    impulses.push(TraceImpulse {
+                        t_s: t,
+                        torque_nm: i.torque[1],
+                        joint_forces_nm: f,
+                    });
+                }
+            }
+        } else if let (1, Ok(plant)) = (nj, plant_of(&scenario)) {
+            if let Some((t, v)) = infer_impulse(&samples, plant, period_s, impulse_gain[0]) {
+                inferred = true;
+                impulses.push(on_default(t, v)?);
+            }
+        }
         Ok(Trace {
             source: self.path.display().to_string(),
-            joint,
+            joints,
             period_s,
-            plant,
             samples,
             in_charge,
             impulses,
@@ -399,16 +478,16 @@ pub fn infer_impulse(
     impulse_gain: f64,
 ) -> Option<(f64, f64)> {
     let first = samples.first()?;
-    let rest = |s: &TraceSample| s.theta_rad.abs() < 1e-9 && s.omega_rad_s.abs() < 1e-9;
+    let rest = |s: &TraceSample| s.theta_rad().abs() < 1e-9 && s.omega_rad_s().abs() < 1e-9;
     if !rest(first) {
         return None;
     }
     let d = plant.discretise(period_s).ok()?;
     let i = samples.windows(2).position(|w| !rest(&w[1]))?;
     let (s, n) = (samples[i], samples[i + 1]);
-    let u = s.torque_nm.unwrap_or(0.0);
-    let free = d.a[(1, 0)] * s.theta_rad + d.a[(1, 1)] * s.omega_rad_s + d.b[1] * u;
-    let imp = (n.omega_rad_s - free) / (d.b[1] * impulse_gain);
+    let u = s.torque_nm.map_or(0.0, |u| u[0]);
+    let free = d.a[(1, 0)] * s.theta_rad() + d.a[(1, 1)] * s.omega_rad_s() + d.b[1] * u;
+    let imp = (n.omega_rad_s() - free) / (d.b[1] * impulse_gain);
     Some((s.t_s, imp))
 }
 
@@ -524,15 +603,15 @@ pub(crate) mod tests {
         assert!(bag.warnings.is_empty(), "{:?}", bag.warnings);
         let tr = bag.to_trace(&TraceOptions::default()).unwrap();
         assert!((tr.period_s - h).abs() < 1e-9);
-        assert_eq!(tr.joint, "ankle");
+        assert_eq!(tr.joints, ["ankle"]);
         assert_eq!(tr.in_charge.len(), 2);
         assert_eq!(tr.in_charge[0].law, Some(Law::OpenLoop));
         assert!((tr.in_charge[1].from_s - 5.0 * h).abs() < 1e-9);
         assert_eq!(tr.impulses.len(), 1);
-        assert!((tr.impulses[0].0 - 2.0 * h).abs() < 1e-9);
-        assert_eq!(tr.impulses[0].1, 1.5);
+        assert!((tr.impulses[0].t_s - 2.0 * h).abs() < 1e-9);
+        assert_eq!(tr.impulses[0].torque_nm, 1.5);
         // Torque over [t_k, t_k+h) is the effort of message k+1.
-        assert_eq!(tr.samples[3].torque_nm, Some(-4.0));
+        assert_eq!(tr.samples[3].torque_nm, Some(Joints::one(-4.0)));
         assert_eq!(tr.samples[9].torque_nm, None);
         // Also readable as the file itself.
         let file = dir.join(format!(
@@ -558,6 +637,7 @@ pub(crate) mod tests {
     #[test]
     fn infers_the_impulse_of_a_run() {
         use crate::run::{run_in_process, RunSpec};
+        use sim_core::AnkleConfig;
         let spec = RunSpec {
             impulses: vec![Impulse {
                 at_s: 0.5,
@@ -574,8 +654,9 @@ pub(crate) mod tests {
             )
         };
         let r = run_in_process(&spec).unwrap();
-        let tr = Trace::from_run(&r, "run", "ankle");
-        let (t, imp) = infer_impulse(&tr.samples, tr.plant, tr.period_s, 1.0).unwrap();
+        let tr = Trace::from_run(&r, "run");
+        let plant = r.plant.unwrap();
+        let (t, imp) = infer_impulse(&tr.samples, plant, tr.period_s, 1.0).unwrap();
         assert!((t - 0.5).abs() < 1e-9, "{t}");
         assert!((imp - 2.0).abs() < 0.05, "{imp}");
     }

@@ -83,8 +83,7 @@ struct Analysed {
 
 fn analyse(spec: &RunSpec, label: &str) -> Result<Analysed> {
     let run = run_in_process(spec)?;
-    let joint = spec.scenario.kind().joint_names()[0];
-    let trace = Trace::from_run(&run, label, joint);
+    let trace = Trace::from_run(&run, label);
     let (ov, _) = overlays(&trace);
     let dev = total_deviation(&ov);
     Ok(Analysed {
@@ -95,11 +94,26 @@ fn analyse(spec: &RunSpec, label: &str) -> Result<Analysed> {
     })
 }
 
+/// The one-joint plant of a run of the ankle or the falling body.
+fn one_plant(run: &RunResult) -> Result<Plant> {
+    run.plant
+        .ok_or_else(|| LabError::input("a one-joint figure was given a run of several joints"))
+}
+
+/// The first row of the gain of an overlay's prediction (`[0, 0]` without one).
+fn gain_of(o: &Overlay) -> [f64; 2] {
+    o.prediction
+        .k
+        .as_ref()
+        .and_then(|k| k.first())
+        .map_or([0.0; 2], |r| [r[0], r.get(1).copied().unwrap_or(0.0)])
+}
+
 fn theta(a: &Analysed) -> Vec<(f64, f64)> {
     a.trace
         .samples
         .iter()
-        .map(|s| (s.t_s, s.theta_rad))
+        .map(|s| (s.t_s, s.theta_rad()))
         .collect()
 }
 
@@ -425,7 +439,7 @@ fn fig7(out: &Path) -> Result<FigReport> {
             if let Some(o) = a.overlays.first() {
                 th.series.push(Series::new(
                     "θ theory (ZOH, linear, no ground)",
-                    o.points.clone(),
+                    o.points[0].clone(),
                     colors::THEORY,
                     Style::Dashed,
                 ));
@@ -456,13 +470,13 @@ fn fig7(out: &Path) -> Result<FigReport> {
             .run
             .samples
             .iter()
-            .map(|s| s.theta_rad)
+            .map(|s| s.theta_rad())
             .fold(0.0, f64::max);
         rep.say(format!(
             "{label}: first contact at t = {}, peak θ {:.4} rad, rests at θ = {:.4} rad (contact angle {:.4} rad = π/2 + {:.4}); max penetration {:.2} mm, at rest {:.3} mm",
             first.map_or("never".into(), |s| format!("{:.3} s", s.t_s)),
             peak,
-            last.theta_rad,
+            last.theta_rad(),
             theta_c,
             theta_c - std::f64::consts::FRAC_PI_2,
             max * 1e3,
@@ -516,16 +530,16 @@ fn closed_loop_fig(
             if let Some(o) = a.overlays.first() {
                 th.series.push(Series::new(
                     format!("θ theory (ZOH, |λ|max {:.3})", o.prediction.spectral_radius),
-                    o.points.clone(),
+                    o.points[0].clone(),
                     colors::THEORY,
                     Style::Dashed,
                 ));
-                theory_peak = resp_stats(&o.points).0;
-                let (pk, at, st) = resp_stats(&o.points);
+                theory_peak = resp_stats(&o.points[0]).0;
+                let (pk, at, st) = resp_stats(&o.points[0]);
                 rep.say(format!(
                     "theory: K = [{:.4}, {:.4}], |λ|max = {:.4}, peak θ {:.3e} rad at {:.3} s, 2 % settle {}",
-                    o.prediction.k.unwrap_or_default()[0],
-                    o.prediction.k.unwrap_or_default()[1],
+                    gain_of(o)[0],
+                    gain_of(o)[1],
                     o.prediction.spectral_radius,
                     pk,
                     at,
@@ -534,10 +548,10 @@ fn closed_loop_fig(
             }
             if euler {
                 let e = euler_response(
-                    a.run.plant,
+                    one_plant(&a.run)?,
                     H,
                     k,
-                    UNIT_IMPULSE_NM * a.run.impulse_gain,
+                    UNIT_IMPULSE_NM * a.run.impulse_gain[0],
                     a.run.samples.len() - 1,
                 );
                 let d = crate::analysis::deviation(&a.trace, &e, 0.0, secs);
@@ -561,7 +575,11 @@ fn closed_loop_fig(
         ));
         tq.series.push(Series::new(
             format!("torque, {label}"),
-            a.run.samples.iter().map(|s| (s.t_s, s.torque_nm)).collect(),
+            a.run
+                .samples
+                .iter()
+                .map(|s| (s.t_s, s.torque_nm()))
+                .collect(),
             c,
             Style::Step,
         ));
@@ -632,20 +650,20 @@ fn fig9(out: &Path) -> Result<FigReport> {
             if let Some(o) = a.overlays.first() {
                 th.series.push(Series::new(
                     "θ theory (double integrator, ZOH)",
-                    o.points.clone(),
+                    o.points[0].clone(),
                     colors::THEORY,
                     Style::Dashed,
                 ));
-                let b = match a.run.plant {
+                let b = match one_plant(&a.run)? {
                     Plant::FallingBody { b } => b,
                     Plant::Ankle { .. } => f64::NAN,
                 };
                 rep.say(format!(
                     "plant b = {b:.4} rad/(s²·N·m) from the ODE masses; the impulse is an external torque on the leg, gain 1/J₂ = {:.4} = {:.4}·b",
-                    b * a.run.impulse_gain,
-                    a.run.impulse_gain
+                    b * a.run.impulse_gain[0],
+                    a.run.impulse_gain[0]
                 ));
-                let last = o.points.last().copied().unwrap_or_default();
+                let last = o.points[0].last().copied().unwrap_or_default();
                 rep.say(format!(
                     "theory: θ̇ after the impulse {:.5} rad/s, θ(5 s) = {:.5} rad",
                     last.1 / last.0.max(1e-9),
@@ -663,9 +681,9 @@ fn fig9(out: &Path) -> Result<FigReport> {
         let last = a.run.samples.last().copied().unwrap_or_default();
         rep.say(format!(
             "ODE {label}: θ(5 s) = {:.5} rad, θ̇ = {:.5} rad/s; {}",
-            last.theta_rad,
-            last.omega_rad_s,
-            dev_line("vs theory", &a.dev, last.theta_rad.abs().max(1e-300))
+            last.theta_rad(),
+            last.omega_rad_s(),
+            dev_line("vs theory", &a.dev, last.theta_rad().abs().max(1e-300))
         ));
         if i == 0 {
             fig.caption.push(format!(

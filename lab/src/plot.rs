@@ -1,13 +1,19 @@
 //! The `plot` command's logic: a [`Trace`] (from a bag or an in-process run) → a figure with
 //! θ(t) from ODE, the discrete-theory overlay, the applied torque, the controller in charge
 //! shaded, the penetration when there was ground contact, and the deviation ODE − theory (RMS,
-//! peak) in the caption; plus the text summary.
+//! peak) in the caption; plus the text summary. Several joints get one θ panel and one torque
+//! panel each (all θ panels first), their theory from the MIMO discrete model, a zoom panel per
+//! impulse and joint, and a caption line per joint.
 
 use std::path::Path;
 
 use plotters::style::RGBColor;
 
-use crate::analysis::{metrics, overlays, summary, total_deviation, Metrics, Overlay, Trace};
+use control::model::DesignModel;
+
+use crate::analysis::{
+    metrics_of, overlays, summary, theta_label, total_deviation_of, Metrics, Overlay, Trace,
+};
 use crate::figure::{colors, render, Band, Figure, HLine, Panel, Series, Style};
 use crate::Result;
 
@@ -112,17 +118,34 @@ pub fn zoom_window(o: &Overlay) -> (f64, f64) {
     (o.from_s - ZOOM_BEFORE_S, hi.max(o.from_s + 0.1))
 }
 
-/// A panel with θ ODE and the theory over the [`zoom_window`] of `o`, scaled to them.
-fn zoom_panel(ode: &[(f64, f64)], o: &Overlay, bands: &[Band]) -> Panel {
+/// A panel with joint `joint`'s θ ODE and theory over the [`zoom_window`] of `o`, scaled to
+/// them.
+fn zoom_panel(
+    trace: &Trace,
+    ode: &[(f64, f64)],
+    o: &Overlay,
+    joint: usize,
+    bands: &[Band],
+) -> Panel {
     let (lo, hi) = zoom_window(o);
     let ode_w = window(ode, lo, hi);
-    let th_w = window(&o.points, lo, hi);
-    Panel {
-        title: format!(
+    let th_w = window(&o.points[joint], lo, hi);
+    let th = theta_label(trace, joint);
+    // Several joints put several zooms side by side: a shorter title.
+    let title = if trace.joints.len() > 1 {
+        format!(
+            "{th}, {} at {:.2} s: RMS {:.1e} rad",
+            o.name, o.from_s, o.deviation[joint].rms_rad
+        )
+    } else {
+        format!(
             "{}: {:.2} N·m at {:.2} s, ODE − theory RMS {:.1e} rad",
-            o.name, o.impulse_nm, o.from_s, o.deviation.rms_rad
-        ),
-        y_label: "θ (rad)".into(),
+            o.name, o.impulse_nm, o.from_s, o.deviation[joint].rms_rad
+        )
+    };
+    Panel {
+        title,
+        y_label: format!("{th} (rad)"),
         y_range: Some(theta_range(&ode_w, &th_w)),
         x_range: Some((lo, hi)),
         bands: bands
@@ -141,99 +164,144 @@ fn zoom_panel(ode: &[(f64, f64)], o: &Overlay, bands: &[Band]) -> Panel {
     }
 }
 
-/// The figure of a trace with its overlays and metrics.
-pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOptions) -> Figure {
+/// The figure of a trace with its overlays and the metrics of each joint (`m[j]`).
+pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &[Metrics], opt: &PlotOptions) -> Figure {
+    let nj = trace.joints.len();
+    let several = nj > 1;
     let title = opt.title.clone().unwrap_or_else(|| {
+        let joints = match trace.joints.as_slice() {
+            [one] => format!("joint '{one}'"),
+            many => format!("joints {}", many.join(", ")),
+        };
         format!(
-            "{} — joint '{}', {:.0} Hz",
+            "{} — {joints}, {:.0} Hz",
             display_name(&trace.source),
-            trace.joint,
             1.0 / trace.period_s
         )
     });
     let mut fig = Figure::new(title, "sim time t (s)");
     fig.size = opt.size;
-    let ode: Vec<(f64, f64)> = trace.samples.iter().map(|s| (s.t_s, s.theta_rad)).collect();
-    let all_theory: Vec<(f64, f64)> = ov.iter().flat_map(|o| o.points.iter().copied()).collect();
+    if several {
+        // Room for the extra panels: the one-joint layout's height per joint.
+        fig.size.1 = opt.size.1 * nj as u32 * 4 / 5;
+    }
     let bands = bands(trace);
-    let mut theta = Panel {
-        y_label: "θ (rad)".into(),
-        bands: bands.clone(),
-        y_range: Some(
-            opt.theta_range
-                .unwrap_or_else(|| theta_range(&ode, &all_theory)),
-        ),
-        weight: 3,
-        ..Panel::default()
+    let design = ov
+        .first()
+        .map_or(DesignModel::Zoh, |o| o.prediction.design_model);
+    let model = match design {
+        DesignModel::Zoh => "ZOH",
+        DesignModel::Ode => "ODE's semi-implicit Euler map",
     };
-    theta.hlines.push(HLine {
-        y: opt.settle_rad,
-        label: format!("±{} rad settle band", opt.settle_rad),
-        color: RGBColor(120, 120, 120),
-    });
-    theta.hlines.push(HLine {
-        y: -opt.settle_rad,
-        label: String::new(),
-        color: RGBColor(120, 120, 120),
-    });
-    theta
-        .series
-        .push(Series::new("θ ODE", ode.clone(), colors::ODE, Style::Line));
-    // One legend entry for all overlays: they mean the same (the law in charge, from each
-    // impulse); which law is where is in the zoom panels' titles.
-    for (i, o) in ov.iter().enumerate() {
-        let label = if i == 0 {
-            "θ theory (ZOH, law in charge, from each impulse)".to_string()
-        } else {
-            String::new()
+    let mut odes = Vec::with_capacity(nj);
+    for j in 0..nj {
+        let th = theta_label(trace, j);
+        let ode: Vec<(f64, f64)> = trace
+            .samples
+            .iter()
+            .map(|s| (s.t_s, s.position_rad[j]))
+            .collect();
+        let all_theory: Vec<(f64, f64)> = ov
+            .iter()
+            .flat_map(|o| o.points[j].iter().copied())
+            .collect();
+        let mut theta = Panel {
+            y_label: format!("{th} (rad)"),
+            bands: bands.clone(),
+            y_range: Some(
+                opt.theta_range
+                    .unwrap_or_else(|| theta_range(&ode, &all_theory)),
+            ),
+            weight: 3,
+            ..Panel::default()
         };
+        theta.hlines.push(HLine {
+            y: opt.settle_rad,
+            label: format!("±{} rad settle band", opt.settle_rad),
+            color: RGBColor(120, 120, 120),
+        });
+        theta.hlines.push(HLine {
+            y: -opt.settle_rad,
+            label: String::new(),
+            color: RGBColor(120, 120, 120),
+        });
         theta.series.push(Series::new(
-            label,
-            o.points.clone(),
-            colors::THEORY,
-            Style::Dashed,
+            format!("{th} ODE"),
+            ode.clone(),
+            colors::ODE,
+            Style::Line,
         ));
-    }
-    fig.panels.push(theta);
-    fig.zooms = ov.iter().map(|o| zoom_panel(&ode, o, &bands)).collect();
-
-    let torque: Vec<(f64, f64)> = trace
-        .samples
-        .iter()
-        .filter_map(|s| s.torque_nm.map(|u| (s.t_s, u)))
-        .collect();
-    let mut tp = Panel {
-        y_label: "torque (N·m)".into(),
-        bands: bands.clone(),
-        weight: 2,
-        ..Panel::default()
-    };
-    if let Some(last) = trace.samples.last() {
-        let mut t = torque.clone();
-        if let Some(&(_, u)) = t.last() {
-            t.push((last.t_s, u));
-        }
-        tp.series.push(Series::new(
-            "applied torque (held per tick)",
-            t,
-            colors::TORQUE,
-            Style::Step,
-        ));
-    }
-    if !trace.impulses.is_empty() {
-        let imp: Vec<(f64, f64)> = trace.impulses.to_vec();
-        tp.series.push(Series::new(
-            if trace.impulses_inferred {
-                "impulse (inferred)"
+        // One legend entry for all overlays: they mean the same (the law in charge, from each
+        // impulse); which law is where is in the zoom panels' titles.
+        for (i, o) in ov.iter().enumerate() {
+            let label = if i == 0 {
+                format!("{th} theory ({model}, law in charge, from each impulse)")
             } else {
-                "impulse (one tick)"
-            },
-            imp,
-            colors::EXTRA[0],
-            Style::Points,
-        ));
+                String::new()
+            };
+            theta.series.push(Series::new(
+                label,
+                o.points[j].clone(),
+                colors::THEORY,
+                Style::Dashed,
+            ));
+        }
+        fig.panels.push(theta);
+        odes.push(ode);
     }
-    fig.panels.push(tp);
+    fig.zooms = ov
+        .iter()
+        .flat_map(|o| (0..nj).map(move |j| (o, j)))
+        .map(|(o, j)| zoom_panel(trace, &odes[j], o, j, &bands))
+        .collect();
+
+    for j in 0..nj {
+        let torque: Vec<(f64, f64)> = trace
+            .samples
+            .iter()
+            .filter_map(|s| s.torque_nm.map(|u| (s.t_s, u[j])))
+            .collect();
+        let mut tp = Panel {
+            y_label: if several {
+                format!("torque {} (N·m)", trace.joints[j])
+            } else {
+                "torque (N·m)".into()
+            },
+            bands: bands.clone(),
+            weight: 2,
+            ..Panel::default()
+        };
+        if let Some(last) = trace.samples.last() {
+            let mut t = torque.clone();
+            if let Some(&(_, u)) = t.last() {
+                t.push((last.t_s, u));
+            }
+            tp.series.push(Series::new(
+                "applied torque (held per tick)",
+                t,
+                colors::TORQUE,
+                Style::Step,
+            ));
+        }
+        if !trace.impulses.is_empty() {
+            let imp: Vec<(f64, f64)> = trace
+                .impulses
+                .iter()
+                .map(|i| (i.t_s, i.torque_nm))
+                .collect();
+            tp.series.push(Series::new(
+                if trace.impulses_inferred {
+                    "impulse (inferred)"
+                } else {
+                    "impulse (one tick)"
+                },
+                imp,
+                colors::EXTRA[0],
+                Style::Points,
+            ));
+        }
+        fig.panels.push(tp);
+    }
 
     let pen: Vec<(f64, f64)> = trace
         .samples
@@ -254,25 +322,40 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &Metrics, opt: &PlotOption
         });
     }
 
-    let d = total_deviation(ov);
-    if !ov.is_empty() {
+    for (j, m) in m.iter().enumerate() {
+        let th = theta_label(trace, j);
+        let who = if several {
+            format!("{}: ", trace.joints[j])
+        } else {
+            String::new()
+        };
+        let d = total_deviation_of(ov, j);
+        if !ov.is_empty() {
+            fig.caption.push(format!(
+                "{who}ODE − theory: RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s (over {} ticks).",
+                d.rms_rad, d.peak_rad, d.peak_t_s, d.ticks
+            ));
+        }
         fig.caption.push(format!(
-            "ODE − theory: RMS {:.3e} rad, peak {:.3e} rad at t = {:.3} s (over {} ticks).",
-            d.rms_rad, d.peak_rad, d.peak_t_s, d.ticks
+            "{who}peak |{th}| {:.4} rad at t = {:.3} s; settle (|{th}| < {} rad): {}; stable: {}.",
+            m.peak_abs_theta_rad,
+            m.peak_t_s,
+            m.settle_rad,
+            m.settle_time_s
+                .map_or("not settled".to_string(), |t| format!(
+                    "{t:.3} s after the impulse"
+                )),
+            if m.stable { "yes" } else { "no" }
         ));
     }
-    fig.caption.push(format!(
-        "peak |θ| {:.4} rad at t = {:.3} s; settle (|θ| < {} rad): {}; stable: {}.",
-        m.peak_abs_theta_rad,
-        m.peak_t_s,
-        m.settle_rad,
-        m.settle_time_s
-            .map_or("not settled".to_string(), |t| format!(
-                "{t:.3} s after the impulse"
-            )),
-        if m.stable { "yes" } else { "no" }
-    ));
     fig
+}
+
+/// The metrics of every joint of `trace` with the settle threshold `settle_rad`.
+pub fn joint_metrics(trace: &Trace, settle_rad: f64) -> Vec<Metrics> {
+    (0..trace.joints.len())
+        .map(|j| metrics_of(trace, j, settle_rad))
+        .collect()
 }
 
 /// Analyse `trace`, render it to `png` (and `svg`), and return the text summary.
@@ -282,7 +365,7 @@ pub fn plot_trace(
     svg: Option<&Path>,
     opt: &PlotOptions,
 ) -> Result<String> {
-    let m = metrics(trace, opt.settle_rad);
+    let m = joint_metrics(trace, opt.settle_rad);
     let (ov, notes) = overlays(trace);
     let fig = trace_figure(trace, &ov, &m, opt);
     render(&fig, png, svg)?;
@@ -311,7 +394,7 @@ mod tests {
             3.0,
         );
         let r = run_in_process(&spec).unwrap();
-        let tr = Trace::from_run(&r, "test run", "ankle");
+        let tr = Trace::from_run(&r, "test run");
         let dir = std::env::temp_dir().join(format!("lab_plot_{}", std::process::id()));
         let png = dir.join("p.png");
         let svg = dir.join("p.svg");
@@ -355,9 +438,9 @@ mod tests {
                 let eff = if k == 0 {
                     0.0
                 } else {
-                    r.samples[k - 1].torque_nm
+                    r.samples[k - 1].torque_nm()
                 };
-                (s.t_s, s.theta_rad, s.omega_rad_s, eff)
+                (s.t_s, s.theta_rad(), s.omega_rad_s(), eff)
             })
             .collect();
         let dir = std::env::temp_dir().join(format!("lab_plotbag_{}", std::process::id()));
@@ -368,8 +451,12 @@ mod tests {
             .to_trace(&TraceOptions::default())
             .unwrap();
         assert!(tr.impulses_inferred);
-        assert!((tr.impulses[0].0 - 0.1).abs() < 1e-9);
-        assert!((tr.impulses[0].1 - 3.0).abs() < 0.1, "{:?}", tr.impulses);
+        assert!((tr.impulses[0].t_s - 0.1).abs() < 1e-9);
+        assert!(
+            (tr.impulses[0].torque_nm - 3.0).abs() < 0.1,
+            "{:?}",
+            tr.impulses
+        );
         let png = dir.with_extension("png");
         let s = plot_trace(&tr, &png, None, &PlotOptions::default()).unwrap();
         assert!(s.contains("gains 0.500–2.000 s"), "{s}");
@@ -400,9 +487,9 @@ mod tests {
             )
         };
         let r = run_in_process(&spec).unwrap();
-        let tr = Trace::from_run(&r, "/some/where/run_bag", "ankle");
+        let tr = Trace::from_run(&r, "/some/where/run_bag");
         let (ov, _) = overlays(&tr);
-        let m = metrics(&tr, crate::analysis::SETTLE_RAD);
+        let m = joint_metrics(&tr, crate::analysis::SETTLE_RAD);
         let fig = trace_figure(&tr, &ov, &m, &PlotOptions::default());
         assert!(fig.title.starts_with("run_bag — "), "{}", fig.title);
         let theory_labels = fig.panels[0]

@@ -3,10 +3,12 @@
 //! # Semantics (identical to `sim_node --mode lockstep` with `controller_node`, no delay)
 //! Each tick is [`sim_loop::TickCore::tick`], the sim's own tick sequence, with the law in
 //! charge as the only controller. For each tick `k = 0, 1, …, N−1` (`N = round(duration / h)`):
-//! 1. the law in charge answers state `k` (`θ[k]`, `θ̇[k]`, stamp `k·h`) with a command;
+//! 1. the law in charge answers state `k` (every joint's `q[k]`, `q̇[k]`, stamp `k·h`) with a
+//!    command (its N-joint [`Controller::update_joints`]);
 //! 2. the scenario advances one control period with that command held for the whole tick and
 //!    the impulses scheduled for tick `k` (`round(T / h) == k`, the sim's `--impulse-at T:TORQUE`
-//!    rule) added as a torque about the joint axis during that tick only;
+//!    rule) added as a torque about the joint axis on the default link (the top of the chain:
+//!    the leg's upper link) during that tick only;
 //! 3. the resulting state is state `k + 1`.
 //!
 //! Controller switches (`Switch`) take effect at the boundary of tick `round(T / h)`: the old
@@ -15,8 +17,15 @@
 //! [`sim_loop::Supervisor::switch_next_tick`] rather than requested through the gate.
 //!
 //! A run stops early, flagged [`RunResult::diverged`], when a law fails (non-finite command),
-//! a torque exceeds [`sim_core::MAX_ABS_TORQUE_NM`], the scenario refuses a tick, or `|θ|`
-//! exceeds [`RunSpec::divergence_rad`].
+//! a torque exceeds [`sim_core::MAX_ABS_TORQUE_NM`], the scenario refuses a tick, or a joint's
+//! `|θ|` exceeds [`RunSpec::divergence_rad`].
+//!
+//! # Law parameters
+//! A run is given the one-joint knobs ([`LawParams`]); [`joints_params`] turns them into the
+//! N-joint parameters of the scenario's plant, with the rule of `controller_node`: one joint is
+//! [`LawParams::to_joints`] of the matched parameters; the leg is the scenario's geometry
+//! ([`control::leg::LegGeometry::law_params`]: its default `Q` and `K`) with the period, design
+//! model, `R = r·I` and the per-joint knobs (servo gain, target, limit) the same on every joint.
 //!
 //! [`run_many`] runs specs in parallel: `threads` scoped worker threads pull indices from a
 //! shared counter and each builds its own [`Scenario`] (ODE worlds are per thread; `Scenario`
@@ -26,11 +35,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use control::law::{build, Controller, Law, LawParams, State};
+use control::law::{build_joints, Controller, JointsParams, Law, LawParams};
+use control::leg::Link;
 use control::model::Plant;
-use control::JointsCommand;
+use control::{Joints, JointsCommand};
+use nalgebra::DMatrix;
 use sim_core::{
-    Actuation, AnkleConfig, FallingBodyConfig, Scenario, ScenarioConfig, Sim, SimState,
+    AnkleConfig, FallingBodyConfig, Scenario, ScenarioConfig, Sim, SimError, SimState,
     MAX_ABS_TORQUE_NM,
 };
 use sim_loop::{
@@ -73,7 +84,7 @@ pub struct RunSpec {
     pub impulses: Vec<Impulse>,
     /// Sim duration (s); `round(duration / h)` ticks are run.
     pub duration_s: f64,
-    /// Stop (diverged) when `|θ|` exceeds this (rad). Default 100.
+    /// Stop (diverged) when a joint's `|θ|` exceeds this (rad). Default 100.
     pub divergence_rad: f64,
 }
 
@@ -125,20 +136,20 @@ pub struct Divergence {
 }
 
 /// One sample: state `k` and what was applied during tick `k` (same layout as
-/// [`control::theory::Sample`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+/// [`control::theory::JointsSample`]), every joint in [`RunResult::joint_names`] order.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RunSample {
     /// Tick index k.
     pub tick: u64,
     /// `k·h` (s).
     pub t_s: f64,
-    /// θ[k] (rad).
-    pub theta_rad: f64,
-    /// θ̇[k] (rad/s).
-    pub omega_rad_s: f64,
-    /// Actuator torque about the joint during tick k (N·m, the sim's `applied_torque_nm`; for
-    /// the last sample, the command the law gives for it, not applied).
-    pub torque_nm: f64,
+    /// q[k] per joint (rad).
+    pub position_rad: Joints,
+    /// q̇[k] per joint (rad/s).
+    pub velocity_rad_s: Joints,
+    /// Actuator torque per joint during tick k (N·m, the sim's `applied_torque_nm`; for the
+    /// last sample, the command the law gives for it, not applied).
+    pub applied_torque_nm: Joints,
     /// Impulse torque during tick k (N·m).
     pub impulse_nm: f64,
     /// Ground contact during tick k.
@@ -149,8 +160,48 @@ pub struct RunSample {
     pub controller: usize,
 }
 
+impl Default for RunSample {
+    /// Tick 0 of a one-joint run at rest.
+    fn default() -> Self {
+        RunSample::at_rest(0, 0.0, 1)
+    }
+}
+
+impl RunSample {
+    /// Tick `tick` at `t_s` with `joints` joints at rest, nothing applied.
+    fn at_rest(tick: u64, t_s: f64, joints: usize) -> Self {
+        let zero = Joints::filled(joints, 0.0).unwrap_or(Joints::one(0.0));
+        RunSample {
+            tick,
+            t_s,
+            position_rad: zero,
+            velocity_rad_s: zero,
+            applied_torque_nm: zero,
+            impulse_nm: 0.0,
+            contact: false,
+            penetration_m: 0.0,
+            controller: 0,
+        }
+    }
+
+    /// θ[k] of the first joint (rad): the one-joint scenarios' angle.
+    pub fn theta_rad(&self) -> f64 {
+        self.position_rad[0]
+    }
+
+    /// θ̇[k] of the first joint (rad/s).
+    pub fn omega_rad_s(&self) -> f64 {
+        self.velocity_rad_s[0]
+    }
+
+    /// The first joint's actuator torque during tick k (N·m).
+    pub fn torque_nm(&self) -> f64 {
+        self.applied_torque_nm[0]
+    }
+}
+
 /// A controller that was in charge during a run.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct InCharge {
     /// First tick in charge.
     pub from_tick: u64,
@@ -158,12 +209,12 @@ pub struct InCharge {
     pub name: String,
     /// Law.
     pub law: Law,
-    /// Parameters as used (matched to the scenario).
-    pub params: LawParams,
+    /// Parameters as used (the scenario's plant and period, [`joints_params`]).
+    pub params: JointsParams,
 }
 
 /// The outcome of [`run_in_process`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     /// Samples for ticks `0..=N` (fewer if diverged).
     pub samples: Vec<RunSample>,
@@ -171,8 +222,11 @@ pub struct RunResult {
     pub period_s: f64,
     /// ODE substeps per tick.
     pub substeps: u32,
-    /// The linear plant the scenario stands for (for theory).
-    pub plant: Plant,
+    /// The joints, in state order (`[ankle]`, `[hip]` or `[ankle, hip]`).
+    pub joint_names: Vec<String>,
+    /// The one-joint plant the scenario stands for; `None` for the leg, whose plant is in each
+    /// controller's [`InCharge::params`].
+    pub plant: Option<Plant>,
     /// Who was in charge from which tick, in time order.
     pub controllers: Vec<InCharge>,
     /// Impulses as applied: (tick, torque N·m), in time order.
@@ -180,7 +234,7 @@ pub struct RunResult {
     /// Set when the run stopped early.
     pub diverged: Option<Divergence>,
     /// [`impulse_gain`] of the scenario (for the theory).
-    pub impulse_gain: f64,
+    pub impulse_gain: Joints,
     /// Wall time of the run (s).
     pub wall_s: f64,
 }
@@ -214,34 +268,60 @@ pub fn plant_of(scenario: &ScenarioConfig) -> Result<Plant> {
     Ok(Scenario::new(scenario)?.plant())
 }
 
-/// How strongly an impulse moves θ compared with the same actuator torque: the factor by which
-/// the theory scales the impulse.
+/// The generalised force per joint of a scheduled impulse of 1 N·m (on the default link, about
+/// the joint axis): how the theory enters an impulse, `impulse_forces(.., 1.0)` of the default
+/// link ([`impulse_forces`]).
 ///
-/// * ankle: 1 — the actuator torque and the impulse are both a torque on the sphere.
+/// * ankle: `[1]` — the actuator torque and the impulse are both a torque on the sphere.
 /// * falling body: the actuator is the hip's internal torque pair, `q̈ = b·u` with
 ///   `b = 1/I₁ + 1/J₂` (`J₂ = I₂ + μd²`), but the impulse is an *external* torque on the leg only,
 ///   which gives `q̈ = τ/J₂` (Lagrange with the system's centre of mass at rest:
 ///   `I₁φ̈₁ = −u`, `J₂φ̈₂ = u + τ`). The factor is `(1/J₂)/b = (b − 1/I₁)/b` with
 ///   `I₁ = m₁(s_x² + s_z²)/12` of the main body's box about the hinge axis (its centre of mass).
 ///   For the default body (5 kg, 0.3 × 0.3 × 0.5 m; 1 kg leg of 1 m) it is 0.3305.
-pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<f64> {
+/// * leg: `[1, 1]` — a torque on the upper link is the generalised force `[T, T]`
+///   ([`Link::torque_to_joint_forces`]).
+pub fn impulse_gain(scenario: &ScenarioConfig) -> Result<Joints> {
+    impulse_forces(scenario, "", 1.0)?.ok_or_else(|| LabError::input("no default link"))
+}
+
+/// The generalised forces per joint (N·m) of an external torque `torque_nm` about the joint axis
+/// on the link named `link` (an `/impulse`'s `header.frame_id`: `""` or `"world"` is the default
+/// link, the top of the chain), or `None` when the scenario has no such link (the sim refuses
+/// that impulse).
+pub fn impulse_forces(
+    scenario: &ScenarioConfig,
+    link: &str,
+    torque_nm: f64,
+) -> Result<Option<Joints>> {
+    let default = link.is_empty() || link == "world";
     Ok(match scenario {
-        ScenarioConfig::Ankle(_) => 1.0,
+        ScenarioConfig::Ankle(_) => (default || link == "sphere").then_some(Joints::one(torque_nm)),
         ScenarioConfig::Leg(_) => {
-            return Err(LabError::input(
-                "the leg's impulse is a torque on one link, which enters both joints \
-                 (control::leg::Link::torque_to_joint_forces), not one factor"
-                    .to_string(),
-            ))
+            let link = if default {
+                Some(Link::default())
+            } else {
+                link.parse::<Link>().ok()
+            };
+            match link {
+                Some(l) => Some(
+                    Joints::new(l.torque_to_joint_forces(torque_nm).as_slice())
+                        .map_err(control::ControlError::from)?,
+                ),
+                None => None,
+            }
         }
         ScenarioConfig::FallingBody(f) => {
+            if !(default || link == "leg") {
+                return Ok(None);
+            }
             let b = match plant_of(scenario)? {
                 Plant::FallingBody { b } => b,
                 Plant::Ankle { .. } => 1.0,
             };
             let [sx, _, sz] = f.body_size_m;
             let i1 = f.body_mass_kg * (sx * sx + sz * sz) / 12.0;
-            (b - 1.0 / i1) / b
+            Some(Joints::one(torque_nm * ((b - 1.0 / i1) / b)))
         }
     })
 }
@@ -254,6 +334,35 @@ pub fn matched(params: &LawParams, period_s: f64, plant: Plant) -> LawParams {
         plant,
         ..*params
     }
+}
+
+/// The N-joint parameters of `params` for `scenario`'s plant at the control period `period_s`
+/// (see the module docs: one joint is [`matched`], the leg its geometry's defaults with the same
+/// knobs on every joint, as `controller_node` builds them).
+pub fn joints_params(
+    params: &LawParams,
+    scenario: &ScenarioConfig,
+    period_s: f64,
+) -> Result<JointsParams> {
+    let ScenarioConfig::Leg(leg) = scenario else {
+        return Ok(matched(params, period_s, plant_of(scenario)?).to_joints());
+    };
+    let mut j = leg
+        .geometry
+        .law_params(leg.gravity_m_s2)
+        .map_err(SimError::from)?;
+    let n = j.joints();
+    let each = |x: f64| Joints::filled(n, x).map_err(control::ControlError::from);
+    j.period_s = period_s;
+    j.design_model = params.design_model;
+    j.design_substeps = params.design_substeps;
+    j.r = DMatrix::identity(n, n) * params.r;
+    j.s_per_s = each(params.s_per_s)?;
+    j.servo_max_torque_nm = each(params.servo_max_torque_nm)?;
+    j.target_rad = each(params.target_rad)?;
+    j.torque_limit_nm = params.torque_limit_nm.map(each).transpose()?;
+    j.allow_unstable = params.allow_unstable;
+    Ok(j)
 }
 
 fn check_spec(spec: &RunSpec) -> Result<()> {
@@ -298,10 +407,10 @@ fn check_spec(spec: &RunSpec) -> Result<()> {
 enum Stop {
     /// The law failed (non-finite state or command).
     Law(String),
-    /// Its torque exceeds what the sim accepts (N·m).
-    Torque(f64),
-    /// The run's last state: the torque the law answers it with (N·m), not applied.
-    Last(f64),
+    /// Its torques (N·m), one of which exceeds what the sim accepts.
+    Torque(Joints),
+    /// The run's last state: the torques the law answers it with (N·m), not applied.
+    Last(Joints),
 }
 
 /// The controllers of an in-process run: the law in charge answers each state; the others wait
@@ -318,20 +427,12 @@ struct Laws<'a> {
     stop: Option<Stop>,
 }
 
-fn law_state(o: &SimState) -> State {
-    State {
-        stamp_s: o.sim_time_s,
-        position_rad: o.position_rad[0],
-        velocity_rad_s: o.velocity_rad_s[0],
-    }
-}
-
 impl TickIo for Laws<'_> {
     fn on_switch(&mut self, event: &SwitchEvent, state: &SimState) {
         if let Some(next) = self.keys.iter().position(|k| *k == event.to) {
             self.laws[self.current].deactivate();
             self.current = next;
-            self.laws[next].activate(&law_state(state));
+            self.laws[next].activate_joints(&state.joints_state());
         }
     }
 
@@ -343,7 +444,7 @@ impl TickIo for Laws<'_> {
         state: &SimState,
         stamp_ns: i64,
     ) -> Waited {
-        let cmd = match self.laws[self.current].update(&law_state(state)) {
+        let cmd = match self.laws[self.current].update_joints(&state.joints_state()) {
             Ok(c) => c,
             Err(e) => {
                 let name = &self.plan[self.current].name;
@@ -351,30 +452,37 @@ impl TickIo for Laws<'_> {
                 return Waited::Stopped;
             }
         };
-        let actuation = Actuation::from(cmd);
-        if let Actuation::Torque { torque_nm } = actuation {
-            if torque_nm.abs() > MAX_ABS_TORQUE_NM {
-                self.stop = Some(Stop::Torque(torque_nm));
-                return Waited::Stopped;
+        let torque_nm = match cmd {
+            JointsCommand::Torque { torque_nm } => torque_nm,
+            JointsCommand::Motor { velocity_rad_s, .. } => {
+                Joints::filled(velocity_rad_s.len(), 0.0).unwrap_or(Joints::one(0.0))
             }
-        }
-        if self.last {
-            self.stop = Some(Stop::Last(cmd.torque_nm().unwrap_or(0.0)));
+        };
+        if torque_nm
+            .as_slice()
+            .iter()
+            .any(|t| t.abs() > MAX_ABS_TORQUE_NM)
+        {
+            self.stop = Some(Stop::Torque(torque_nm));
             return Waited::Stopped;
         }
-        supervisor.offer(&self.keys[self.current], stamp_ns, JointsCommand::from(cmd));
+        if self.last {
+            self.stop = Some(Stop::Last(torque_nm));
+            return Waited::Stopped;
+        }
+        supervisor.offer(&self.keys[self.current], stamp_ns, cmd);
         Waited::Got
     }
 }
 
 /// Who is in charge from which tick: the first law, then the switches in time order (a switch at
 /// the tick of the previous entry replaces it).
-fn plan_of(spec: &RunSpec, h: f64, plant: Plant) -> Vec<InCharge> {
+fn plan_of(spec: &RunSpec, h: f64) -> Result<Vec<InCharge>> {
     let mut plan: Vec<InCharge> = vec![InCharge {
         from_tick: 0,
         name: spec.name.clone(),
         law: spec.law,
-        params: matched(&spec.params, h, plant),
+        params: joints_params(&spec.params, &spec.scenario, h)?,
     }];
     let mut sw: Vec<&Switch> = spec.switches.iter().collect();
     sw.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
@@ -384,7 +492,7 @@ fn plan_of(spec: &RunSpec, h: f64, plant: Plant) -> Vec<InCharge> {
             from_tick: t,
             name: s.name.clone(),
             law: s.law,
-            params: matched(&s.params, h, plant),
+            params: joints_params(&s.params, &spec.scenario, h)?,
         };
         if plan.last().is_some_and(|p| p.from_tick == t) {
             *plan.last_mut().expect("non-empty") = entry;
@@ -392,23 +500,28 @@ fn plan_of(spec: &RunSpec, h: f64, plant: Plant) -> Vec<InCharge> {
             plan.push(entry);
         }
     }
-    plan
+    Ok(plan)
 }
 
 /// Run one spec in this thread (see the module docs for the exact semantics).
 pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
     check_spec(spec)?;
     let started = Instant::now();
-    let scenario = Scenario::new(&spec.scenario)?;
+    let scenario = Sim::new(&spec.scenario)?;
     let h = spec.period_s();
     let substeps = spec.scenario.common().substeps;
-    let plant = scenario.plant();
-    let scenario = Sim::Single(scenario);
+    let plant = scenario.as_single().map(Scenario::plant);
+    let joint_names: Vec<String> = scenario
+        .joint_names()
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    let joints = joint_names.len();
     let n = spec.ticks();
-    let plan = plan_of(spec, h, plant);
+    let plan = plan_of(spec, h)?;
     let mut laws = Vec::with_capacity(plan.len());
     for p in &plan {
-        laws.push(build(p.law, &p.params)?);
+        laws.push(build_joints(p.law, &p.params)?);
     }
     let keys: Vec<String> = (0..plan.len())
         .map(|i| format!("{i}:{}", plan[i].name))
@@ -423,7 +536,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
         last: false,
         stop: None,
     };
-    io.laws[0].activate(&law_state(core.state()));
+    io.laws[0].activate_joints(&core.state().joints_state());
 
     let mut samples = Vec::with_capacity(n as usize + 1);
     let mut diverged = None;
@@ -436,22 +549,23 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
         }
         let st = *core.state();
         let mut sample = RunSample {
-            tick: k,
-            t_s: k as f64 * h,
-            theta_rad: st.position_rad[0],
-            omega_rad_s: st.velocity_rad_s[0],
+            position_rad: st.position_rad,
+            velocity_rad_s: st.velocity_rad_s,
             controller: due - 1,
-            ..RunSample::default()
+            ..RunSample::at_rest(k, k as f64 * h, joints)
         };
-        if !(sample.theta_rad.is_finite() && sample.theta_rad.abs() <= spec.divergence_rad) {
+        // The joint furthest from upright (NaN first: it fails the check).
+        let worst = sample
+            .position_rad
+            .as_slice()
+            .iter()
+            .map(|q| q.abs())
+            .fold(0.0, |w: f64, q| if q > w || q.is_nan() { q } else { w });
+        if !(worst.is_finite() && worst <= spec.divergence_rad) {
             samples.push(sample);
             diverged = Some(Divergence {
                 tick: k,
-                reason: format!(
-                    "|θ| = {:.3} rad exceeds {} rad",
-                    sample.theta_rad.abs(),
-                    spec.divergence_rad
-                ),
+                reason: format!("|θ| = {:.3} rad exceeds {} rad", worst, spec.divergence_rad),
             });
             break;
         }
@@ -464,16 +578,22 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
                 break;
             }
             Some(Stop::Torque(torque_nm)) => {
-                sample.torque_nm = torque_nm;
+                sample.applied_torque_nm = torque_nm;
                 samples.push(sample);
+                let t = torque_nm
+                    .as_slice()
+                    .iter()
+                    .copied()
+                    .find(|t| t.abs() > MAX_ABS_TORQUE_NM)
+                    .unwrap_or(f64::NAN);
                 diverged = Some(Divergence {
                     tick: k,
-                    reason: format!("torque {torque_nm:.3e} N·m exceeds the sim's limit"),
+                    reason: format!("torque {t:.3e} N·m exceeds the sim's limit"),
                 });
                 break;
             }
             Some(Stop::Last(torque_nm)) => {
-                sample.torque_nm = torque_nm;
+                sample.applied_torque_nm = torque_nm;
                 samples.push(sample);
                 break;
             }
@@ -488,7 +608,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
             break;
         }
         let out = core.state();
-        sample.torque_nm = out.applied_torque_nm[0];
+        sample.applied_torque_nm = out.applied_torque_nm;
         sample.impulse_nm = report.scheduled_impulse_nm;
         sample.contact = out.contact;
         sample.penetration_m = out.penetration_m;
@@ -506,6 +626,7 @@ pub fn run_in_process(spec: &RunSpec) -> Result<RunResult> {
         samples,
         period_s: h,
         substeps,
+        joint_names,
         plant,
         controllers: plan,
         impulses,

@@ -198,7 +198,7 @@ pub fn run_sweep<F: Fn(usize) + Sync>(spec: &SweepSpec, progress: F) -> Result<S
     let mut rows = Vec::with_capacity(specs.len());
     for (s, r) in specs.iter().zip(results) {
         let r = r?;
-        let trace = Trace::from_run(&r, "sweep", "ankle");
+        let trace = Trace::from_run(&r, "sweep");
         let m = if spec.settle_rad.is_finite() {
             metrics(&trace, spec.settle_rad)
         } else {

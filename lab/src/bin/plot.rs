@@ -6,9 +6,13 @@
 //!
 //! ```text
 //! plot BAG_DIR [--out FILE.png] [--svg] [--law-of NAME=LAW,..] [--k K1,K2] [--impulse-at T:TORQUE]
-//! plot --run [--scenario ankle|falling_body] [--law gains] [--k 320,25] [--impulse-at 0:1]
+//! plot --run [--scenario ankle|falling_body|leg] [--law gains] [--k 320,25] [--impulse-at 0:1]
 //!            [--switch-at T:LAW,..] [--duration 5] [--substeps 1] [--no-ground] [--out FILE.png]
 //! ```
+//!
+//! A bag or run of several joints (the leg) gets one θ panel and one torque panel per joint with
+//! the MIMO theory; its laws use the leg's own `Q` and `K` (`--k`, `q` of `--params` are the
+//! one-joint ones) with the other knobs of `--params` (`design_model`, `r`, …) on every joint.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
@@ -19,7 +23,7 @@ use control::law::{Law, LawParams};
 use lab::analysis::Trace;
 use lab::bag::{read_bag, TraceOptions};
 use lab::plot::{plot_trace, PlotOptions};
-use lab::run::{parse_switches, plant_of, run_in_process, RunSpec};
+use lab::run::{parse_switches, run_in_process, RunSpec};
 use lab::LabError;
 use sim_core::{ScenarioConfig, ScenarioKind};
 use sim_loop::parse_impulses;
@@ -74,7 +78,7 @@ struct Cli {
     /// Run: control rate (Hz).
     #[arg(long, default_value_t = 30.0)]
     rate: f64,
-    /// Run: no ground plane under the ankle.
+    /// Run: no ground plane under the ankle or the leg.
     #[arg(long)]
     no_ground: bool,
     /// Settle threshold (rad).
@@ -116,8 +120,10 @@ fn params_from(cli: &Cli) -> lab::Result<LawParams> {
 
 fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
     let mut sc = ScenarioConfig::default_for(cli.scenario.unwrap_or(ScenarioKind::Ankle));
-    if let ScenarioConfig::Ankle(a) = &mut sc {
-        a.ground = !cli.no_ground;
+    match &mut sc {
+        ScenarioConfig::Ankle(a) => a.ground = !cli.no_ground,
+        ScenarioConfig::Leg(l) => l.ground = !cli.no_ground,
+        ScenarioConfig::FallingBody(_) => {}
     }
     if !(cli.rate.is_finite() && cli.rate > 0.0) {
         return Err(LabError::input(format!(
@@ -162,19 +168,18 @@ fn run(cli: &Cli) -> lab::Result<String> {
             ..RunSpec::new(sc, law, 0.0, cli.duration)
         };
         let r = run_in_process(&spec)?;
-        let joint = sc.kind().joint_names()[0];
         let label = format!(
             "in-process lockstep run ({}, {} substep{})",
-            if joint == "ankle" {
-                "ankle"
-            } else {
-                "falling body"
+            match sc.kind() {
+                ScenarioKind::Ankle => "ankle",
+                ScenarioKind::FallingBody => "falling body",
+                ScenarioKind::Leg => "leg",
             },
             cli.substeps,
             if cli.substeps == 1 { "" } else { "s" }
         );
         (
-            Trace::from_run(&r, label, joint),
+            Trace::from_run(&r, label),
             PathBuf::from("out/plots/run.png"),
         )
     } else {
@@ -200,12 +205,8 @@ fn run(cli: &Cli) -> lab::Result<String> {
                 .ok_or_else(|| LabError::input(format!("--law-of '{item}' is not NAME=LAW")))?;
             law_of.push((n.trim().to_string(), law_arg(l.trim())?));
         }
-        let plant = cli
-            .scenario
-            .map(|k| plant_of(&ScenarioConfig::default_for(k)))
-            .transpose()?;
         let topt = TraceOptions {
-            plant,
+            scenario: cli.scenario.map(ScenarioConfig::default_for),
             params,
             law_of,
             law: cli.law.as_deref().map(law_arg).transpose()?,

@@ -16,9 +16,9 @@ fn sample_layout_and_impulse_tick() {
     assert_eq!(r.samples.len(), 16);
     assert_eq!(r.impulses, vec![(3, 2.0)]);
     assert_eq!(r.samples[3].impulse_nm, 2.0);
-    assert_eq!(r.samples[2].theta_rad, 0.0);
-    assert_eq!(r.samples[3].theta_rad, 0.0);
-    assert!(r.samples[4].theta_rad > 0.0);
+    assert_eq!(r.samples[2].theta_rad(), 0.0);
+    assert_eq!(r.samples[3].theta_rad(), 0.0);
+    assert!(r.samples[4].theta_rad() > 0.0);
     assert!((r.samples[15].t_s - 0.5).abs() < 1e-12);
     assert!(r.diverged.is_none());
 }
@@ -28,8 +28,8 @@ fn gains_law_torque_is_minus_k_x() {
     let spec = RunSpec::new(ankle(10, false), Law::Gains, 1.0, 1.0).with_gains([320.0, 25.0]);
     let r = run_in_process(&spec).unwrap();
     for s in &r.samples[1..] {
-        let want = -(320.0 * s.theta_rad + 25.0 * s.omega_rad_s);
-        assert!((s.torque_nm - want).abs() < 1e-9, "{s:?}");
+        let want = -(320.0 * s.theta_rad() + 25.0 * s.omega_rad_s());
+        assert!((s.torque_nm() - want).abs() < 1e-9, "{s:?}");
     }
 }
 
@@ -44,9 +44,9 @@ fn switches_take_effect_at_their_tick() {
     assert_eq!(r.controllers.len(), 2);
     assert_eq!(r.controllers[1].from_tick, 15);
     assert_eq!(r.samples[14].controller, 0);
-    assert_eq!(r.samples[14].torque_nm, 0.0);
+    assert_eq!(r.samples[14].torque_nm(), 0.0);
     assert_eq!(r.samples[15].controller, 1);
-    assert!(r.samples[15].torque_nm != 0.0);
+    assert!(r.samples[15].torque_nm() != 0.0);
 }
 
 #[test]
@@ -84,11 +84,14 @@ fn many_substeps_reproduce_the_zoh_theory() {
     use crate::analysis::{overlays, total_deviation, Trace};
     let spec = RunSpec::new(ankle(100, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]);
     let r = run_in_process(&spec).unwrap();
-    let tr = Trace::from_run(&r, "t", "ankle");
+    let tr = Trace::from_run(&r, "t");
     let (ov, notes) = overlays(&tr);
     assert!(notes.is_empty(), "{notes:?}");
     let d = total_deviation(&ov);
-    let peak = ov[0].points.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    let peak = ov[0].points[0]
+        .iter()
+        .map(|p| p.1.abs())
+        .fold(0.0, f64::max);
     assert_eq!(d.ticks, 61);
     // Within 0.2 % RMS / 0.6 % peak of the theory's peak (30 Hz single step: ~12 % / 50 %).
     assert!(d.rms_rad < 2e-3 * peak, "{d:?} peak {peak}");
@@ -97,14 +100,14 @@ fn many_substeps_reproduce_the_zoh_theory() {
         &RunSpec::new(ankle(1, false), Law::Gains, 1.0, 2.0).with_gains([320.0, 25.0]),
     )
     .unwrap();
-    let d1 = total_deviation(&overlays(&Trace::from_run(&one, "t", "ankle")).0);
+    let d1 = total_deviation(&overlays(&Trace::from_run(&one, "t")).0);
     assert!(d1.rms_rad > 20.0 * d.rms_rad, "{d1:?} vs {d:?}");
 }
 
 #[test]
 fn falling_body_impulse_gain_matches_the_ode() {
     let sc = ScenarioConfig::FallingBody(FallingBodyConfig::default());
-    let g = impulse_gain(&sc).unwrap();
+    let g = impulse_gain(&sc).unwrap()[0];
     assert!((g - 0.3305).abs() < 5e-4, "{g}");
     let mut f = FallingBodyConfig::default();
     f.common.substeps = 50;
@@ -115,13 +118,13 @@ fn falling_body_impulse_gain_matches_the_ode() {
         1.0,
     ))
     .unwrap();
-    let b = match r.plant {
+    let b = match r.plant.unwrap() {
         Plant::FallingBody { b } => b,
         Plant::Ankle { .. } => unreachable!(),
     };
     // θ̇ after the one-tick impulse = (1/J₂)·τ·h.
     let want = g * b * 1.0 * spec_h();
-    let got = r.samples.last().unwrap().omega_rad_s;
+    let got = r.samples.last().unwrap().omega_rad_s();
     assert!((got - want).abs() < 1e-3 * want, "{got} vs {want}");
 }
 
