@@ -497,12 +497,49 @@ pub(crate) mod tests {
 
     use msgs::{Header, Time, Vector3, Wrench};
 
-    /// Write a small rosbag2-layout bag: `dir/<name>_0.mcap` + `metadata.yaml`.
+    /// Write a small rosbag2-layout one-joint (`ankle`) bag: `dir/<name>_0.mcap` +
+    /// `metadata.yaml`; states are `(t, θ, θ̇, effort)`.
     pub(crate) fn write_bag(
         dir: &Path,
         states: &[(f64, f64, f64, f64)],
         active: &[(usize, &str)],
         impulse: Option<(usize, f64)>,
+    ) {
+        let states: Vec<BagState> = states
+            .iter()
+            .map(|&(t, th, om, eff)| BagState {
+                t_s: t,
+                names: vec!["ankle"],
+                position: vec![th],
+                velocity: vec![om],
+                effort: vec![eff],
+            })
+            .collect();
+        write_joints_bag(
+            dir,
+            &states,
+            active,
+            impulse.map(|(k, tau)| (k, tau, "world")),
+        );
+    }
+
+    /// One `/joint_states` message of [`write_joints_bag`].
+    #[derive(Clone)]
+    pub(crate) struct BagState {
+        pub t_s: f64,
+        pub names: Vec<&'static str>,
+        pub position: Vec<f64>,
+        pub velocity: Vec<f64>,
+        pub effort: Vec<f64>,
+    }
+
+    /// Write a rosbag2-layout bag of any joints: the states, `/active_controller` before state
+    /// `active[i].0`, and an `/impulse` `(state index, torque.y, frame_id)` after that state.
+    pub(crate) fn write_joints_bag(
+        dir: &Path,
+        states: &[BagState],
+        active: &[(usize, &str)],
+        impulse: Option<(usize, f64, &str)>,
     ) {
         std::fs::create_dir_all(dir).unwrap();
         let name = dir.file_name().unwrap().to_string_lossy().to_string();
@@ -535,7 +572,7 @@ pub(crate) mod tests {
             )
             .unwrap();
         };
-        for (i, &(t, th, om, eff)) in states.iter().enumerate() {
+        for (i, st) in states.iter().enumerate() {
             let log = 1_000_000_000 + i as u64 * 1000;
             for (k, n) in active {
                 if *k == i {
@@ -547,18 +584,18 @@ pub(crate) mod tests {
                     );
                 }
             }
-            let msg = JointState::single(
-                Header::new(Time::from_secs_f64(t).unwrap(), ""),
-                "ankle",
-                th,
-                om,
-                eff,
-            );
+            let msg = JointState {
+                header: Header::new(Time::from_secs_f64(st.t_s).unwrap(), ""),
+                name: st.names.iter().map(|n| n.to_string()).collect(),
+                position: st.position.clone(),
+                velocity: st.velocity.clone(),
+                effort: st.effort.clone(),
+            };
             put(&mut w, js, log, msgs::cdr::encode(&msg).unwrap());
-            if let Some((k, tau)) = impulse {
+            if let Some((k, tau, link)) = impulse {
                 if k == i {
                     let m = WrenchStamped {
-                        header: Header::new(Time { sec: 0, nanosec: 0 }, "world"),
+                        header: Header::new(Time { sec: 0, nanosec: 0 }, link),
                         wrench: Wrench {
                             force: Vector3::new(0.0, 0.0, 0.0),
                             torque: Vector3::new(0.0, tau, 0.0),

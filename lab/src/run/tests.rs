@@ -139,3 +139,75 @@ fn switch_parser_names_the_bad_item() {
         .to_string();
     assert!(e.contains("pid"), "{e}");
 }
+
+#[test]
+fn the_leg_runs_in_process_under_its_n_joint_laws() {
+    use control::leg::DEFAULT_GAINS_K;
+    let leg = || {
+        let mut l = sim_core::LegConfig::default();
+        l.common.substeps = 10;
+        ScenarioConfig::Leg(l)
+    };
+    let gains = run_in_process(&RunSpec::new(leg(), Law::Gains, 1.0, 3.0)).unwrap();
+    assert!(gains.diverged.is_none());
+    assert_eq!(gains.plant, None);
+    assert_eq!(gains.impulse_gain.as_slice(), [1.0, 1.0]);
+    // u = −K·x per joint with the leg's fixed gain, on every state it answered.
+    for s in &gains.samples[..gains.samples.len() - 1] {
+        let x = [
+            s.position_rad[0],
+            s.position_rad[1],
+            s.velocity_rad_s[0],
+            s.velocity_rad_s[1],
+        ];
+        for (i, row) in DEFAULT_GAINS_K.iter().enumerate() {
+            let want: f64 = -row.iter().zip(x).map(|(k, x)| k * x).sum::<f64>();
+            let got = s.applied_torque_nm[i];
+            assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "{s:?}");
+        }
+    }
+    let peak = |r: &RunResult, j: usize| {
+        r.samples
+            .iter()
+            .map(|s| s.position_rad[j].abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(peak(&gains, 1) > 1e-3, "the impulse moved the hip");
+    // lqr, then a switch to gains: both hold the leg, and it is back under 0.01 rad.
+    let spec = RunSpec {
+        switches: parse_switches("1.5:gains", &LawParams::default()).unwrap(),
+        ..RunSpec::new(leg(), Law::Lqr, 1.0, 3.0)
+    };
+    let r = run_in_process(&spec).unwrap();
+    assert!(r.diverged.is_none());
+    assert_eq!(r.controllers.len(), 2);
+    let last = r.samples.last().unwrap();
+    assert!(last.position_rad.as_slice().iter().all(|q| q.abs() < 0.01));
+    // Open loop, the leg falls: the run stops, flagged, when a joint passes the limit.
+    let fall = run_in_process(&RunSpec {
+        divergence_rad: 0.5,
+        ..RunSpec::new(leg(), Law::OpenLoop, 1.0, 5.0)
+    })
+    .unwrap();
+    assert!(fall.diverged.is_some(), "{:?}", fall.samples.last());
+}
+
+#[test]
+fn impulse_forces_follow_the_link() {
+    let leg = ScenarioConfig::Leg(sim_core::LegConfig::default());
+    let f = |link: &str| impulse_forces(&leg, link, 2.0).unwrap();
+    assert_eq!(f("").unwrap().as_slice(), [2.0, 2.0]);
+    assert_eq!(f("world").unwrap().as_slice(), [2.0, 2.0]);
+    assert_eq!(f("upper").unwrap().as_slice(), [2.0, 2.0]);
+    assert_eq!(f("lower").unwrap().as_slice(), [2.0, 0.0]);
+    assert_eq!(f("sphere"), None);
+    let one = ankle(1, false);
+    assert_eq!(
+        impulse_forces(&one, "sphere", 2.0)
+            .unwrap()
+            .unwrap()
+            .as_slice(),
+        [2.0]
+    );
+    assert_eq!(impulse_forces(&one, "upper", 2.0).unwrap(), None);
+}
