@@ -18,6 +18,7 @@
 //! | fig9 | falling body open loop, ODE vs theory |
 //! | fig10 | falling body closed loop (K = [320, 25]/b, the paper's normalised loop) vs theory |
 //! | fig11 | the gain sweep K₁ × K₂ (heat map of the 2 % settle time, CSV next to it) |
+//! | fig12 | beyond the paper: `lqr` designed on the ZOH vs on ODE's integrator, each against its own theory, ankle and leg ([`design`]) |
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -35,8 +36,12 @@ use crate::run::{ankle, falling_body, run_in_process, RunResult, RunSpec};
 use crate::sweep::{heatmap, run_sweep, write_csv, HeatValue, SweepSpec};
 use crate::{LabError, Result};
 
+pub mod design;
+
 /// The figure ids, in order.
-pub const FIGURES: [&str; 7] = ["fig2", "fig4", "fig7", "fig8", "fig9", "fig10", "fig11"];
+pub const FIGURES: [&str; 8] = [
+    "fig2", "fig4", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12",
+];
 
 /// The paper's excitation: 1 N·m for one tick at t = 0.
 pub const UNIT_IMPULSE_NM: f64 = 1.0;
@@ -98,6 +103,14 @@ fn analyse(spec: &RunSpec, label: &str) -> Result<Analysed> {
 fn one_plant(run: &RunResult) -> Result<Plant> {
     run.plant
         .ok_or_else(|| LabError::input("a one-joint figure was given a run of several joints"))
+}
+
+/// The gain of an overlay's prediction as text (`[k₁, k₂]`, or rows for several joints).
+fn gain_text_of(o: &Overlay) -> String {
+    o.prediction
+        .k
+        .as_deref()
+        .map_or("none".into(), crate::analysis::gain_text)
 }
 
 /// The first row of the gain of an overlay's prediction (`[0, 0]` without one).
@@ -861,6 +874,7 @@ pub fn reproduce(id: &str, out: &Path) -> Result<FigReport> {
         "fig9" => fig9(out),
         "fig10" => fig10(out),
         "fig11" => fig11(out),
+        "fig12" => design::fig12(out),
         other => Err(LabError::input(format!(
             "unknown figure '{other}'; valid: {}, all",
             FIGURES.join(", ")

@@ -1,4 +1,4 @@
-//! `reproduce figN|all [--out DIR]`: regenerate the paper's figures (2, 4, 7, 8, 9, 10, 11) from
+//! `reproduce figN|all [--out DIR]`: regenerate the paper's figures (2, 4, 7, 8, 9, 10, 11, and 12: zoh vs ode design) from
 //! the discrete theory and in-process lockstep runs; each writes `DIR/figN.png` (Fig 11 also
 //! `DIR/fig11_sweep.csv`) and prints the numbers behind it; `DIR/numbers.txt` gets those numbers
 //! (without the wall times), the text a test compares with the committed `docs/figures/`.
@@ -16,10 +16,10 @@ use lab::figures::{reproduce, write_numbers, FIGURES};
 #[command(
     name = "reproduce",
     version,
-    about = "Regenerate the paper's figures: fig2 fig4 fig7 fig8 fig9 fig10 fig11 or all"
+    about = "Regenerate the paper's figures: fig2 fig4 fig7 fig8 fig9 fig10 fig11 fig12 or all"
 )]
 struct Cli {
-    /// Figures to produce: fig2, fig4, fig7, fig8, fig9, fig10, fig11, or all.
+    /// Figures to produce: fig2, fig4, fig7, fig8, fig9, fig10, fig11, fig12, or all.
     #[arg(required = true, value_name = "FIGURE")]
     figures: Vec<String>,
     /// Output directory for the PNGs.
