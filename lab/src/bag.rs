@@ -34,7 +34,7 @@ use std::path::{Path, PathBuf};
 
 use control::law::{Law, LawParams};
 use control::model::Plant;
-use control::{Joints, ScenarioKind};
+use control::{match_names, Joints, ScenarioKind};
 use mcap::MessageStream;
 use msgs::{JointState, StringMsg, WrenchStamped};
 use sim_core::ScenarioConfig;
@@ -309,20 +309,20 @@ impl Bag {
                     ..m.clone()
                 });
             }
-            if m.names.len() != nj {
-                return None;
-            }
-            let idx: Option<Vec<usize>> = joints
-                .iter()
-                .map(|j| m.names.iter().position(|n| n == j))
-                .collect();
-            let idx = idx?;
-            let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect();
+            // slot[k]: the trace's index of the message's k-th entry.
+            let slot = match_names(&m.names, &joints).ok()?;
+            let put = |v: &[f64]| {
+                let mut out = vec![0.0; nj];
+                for (k, x) in v.iter().enumerate() {
+                    out[slot[k]] = *x;
+                }
+                out
+            };
             Some(JointStateMsg {
                 names: joints.clone(),
-                position: pick(&m.position),
-                velocity: pick(&m.velocity),
-                effort: pick(&m.effort),
+                position: put(&m.position),
+                velocity: put(&m.velocity),
+                effort: put(&m.effort),
                 ..m.clone()
             })
         };
