@@ -239,6 +239,8 @@ pub struct TraceOptions {
     pub scenario: Option<ScenarioConfig>,
     /// Parameters for every law's theory (K of `gains`, Q/R of `lqr`, …).
     pub params: LawParams,
+    /// K of `gains` row-major (`N × 2N`), replacing `params.k` and the leg's default.
+    pub gain_k: Option<Vec<f64>>,
     /// Controller name → law, for names that are not law names.
     pub law_of: Vec<(String, Law)>,
     /// Use this law for every controller (overrides names).
@@ -356,7 +358,7 @@ impl Bag {
                 scenario.kind()
             )));
         }
-        let params = joints_params(&opt.params, &scenario, period_s)?;
+        let params = joints_params(&opt.params, &scenario, period_s, opt.gain_k.as_deref())?;
         let impulse_gain = crate::run::impulse_gain(&scenario)?;
         let joints_of = |v: &[f64]| Joints::new(v).map_err(control::ControlError::from);
         let tick = |t: f64| (t / period_s).round() as i64;

@@ -81,6 +81,9 @@ pub struct RunSpec {
     pub params: LawParams,
     /// Later controller switches (any order).
     pub switches: Vec<Switch>,
+    /// K of `gains` for every law of the run, row-major `N × 2N` (any joint count), replacing
+    /// `params.k` and the leg's default ([`joints_params`]); `None`: those.
+    pub gain_k: Option<Vec<f64>>,
     /// Impulses (any order).
     pub impulses: Vec<Impulse>,
     /// Sim duration (s); `round(duration / h)` ticks are run.
@@ -99,6 +102,7 @@ impl RunSpec {
             law,
             params: LawParams::default(),
             switches: Vec::new(),
+            gain_k: None,
             impulses: vec![Impulse {
                 at_s: 0.0,
                 torque_nm: impulse_nm,
@@ -364,7 +368,7 @@ fn plan_of(spec: &RunSpec, h: f64) -> Result<Vec<InCharge>> {
         from_tick: 0,
         name: spec.name.clone(),
         law: spec.law,
-        params: joints_params(&spec.params, &spec.scenario, h)?,
+        params: joints_params(&spec.params, &spec.scenario, h, spec.gain_k.as_deref())?,
     }];
     let mut sw: Vec<&Switch> = spec.switches.iter().collect();
     sw.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
@@ -374,7 +378,7 @@ fn plan_of(spec: &RunSpec, h: f64) -> Result<Vec<InCharge>> {
             from_tick: t,
             name: s.name.clone(),
             law: s.law,
-            params: joints_params(&s.params, &spec.scenario, h)?,
+            params: joints_params(&s.params, &spec.scenario, h, spec.gain_k.as_deref())?,
         };
         if plan.last().is_some_and(|p| p.from_tick == t) {
             *plan.last_mut().expect("non-empty") = entry;

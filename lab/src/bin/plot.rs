@@ -11,8 +11,9 @@
 //! ```
 //!
 //! A bag or run of several joints (the leg) gets one θ panel and one torque panel per joint with
-//! the MIMO theory; its laws use the leg's own `Q` and `K` (`--k`, `q` of `--params` are the
-//! one-joint ones) with the other knobs of `--params` (`design_model`, `r`, …) on every joint.
+//! the MIMO theory; its laws use the leg's own `Q` and `K` (`q` of `--params` is the one-joint
+//! one; `--k` takes the leg's 2×4 K, 8 numbers) with the other knobs of `--params`
+//! (`design_model`, `r`, …) on every joint.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
@@ -56,7 +57,7 @@ struct Cli {
     /// Bag: map controller names that are not law names, NAME=LAW[,NAME=LAW…].
     #[arg(long)]
     law_of: Option<String>,
-    /// Gain K = K1,K2 of the gains law.
+    /// Gain K of the gains law, row-major: K1,K2 for one joint, the 2×4 K (8 numbers) for the leg.
     #[arg(long)]
     k: Option<String>,
     /// Law parameters as JSON (control::LawParams, e.g. '{"q": [[10,0],[0,1]], "r": 0.1}').
@@ -95,27 +96,29 @@ fn law_arg(s: &str) -> lab::Result<Law> {
 }
 
 fn params_from(cli: &Cli) -> lab::Result<LawParams> {
-    let mut p = match &cli.params {
+    let p = match &cli.params {
         Some(j) => serde_json::from_str::<LawParams>(j)
             .map_err(|e| LabError::input(format!("--params: {e}")))?,
         None => LawParams::default(),
     };
-    if let Some(k) = &cli.k {
-        let v: Vec<f64> = k
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| LabError::input(format!("--k '{k}' is not K1,K2")))?;
-        match v.as_slice() {
-            [a, b] if a.is_finite() && b.is_finite() => p.k = [*a, *b],
-            _ => {
-                return Err(LabError::input(format!(
-                    "--k '{k}' must be two finite numbers K1,K2"
-                )))
-            }
-        }
-    }
     Ok(p)
+}
+
+/// `--k`: the numbers of K row-major (2 for one joint, 8 for the leg; the count is checked
+/// against the plant's joints).
+fn gain_k_from(cli: &Cli) -> lab::Result<Option<Vec<f64>>> {
+    let Some(k) = &cli.k else {
+        return Ok(None);
+    };
+    let v: Vec<f64> = k
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| LabError::input(format!("--k '{k}' is not a list of numbers")))?;
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(LabError::input(format!("--k '{k}' must be finite numbers")));
+    }
+    Ok(Some(v))
 }
 
 fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
@@ -140,6 +143,7 @@ fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
 
 fn run(cli: &Cli) -> lab::Result<String> {
     let params = params_from(cli)?;
+    let gain_k = gain_k_from(cli)?;
     let opt = PlotOptions {
         title: cli.title.clone(),
         settle_rad: cli.settle_rad,
@@ -163,6 +167,7 @@ fn run(cli: &Cli) -> lab::Result<String> {
         let switches = parse_switches(cli.switch_at.as_deref().unwrap_or(""), &params)?;
         let spec = RunSpec {
             params,
+            gain_k,
             switches,
             impulses,
             ..RunSpec::new(sc, law, 0.0, cli.duration)
@@ -208,6 +213,7 @@ fn run(cli: &Cli) -> lab::Result<String> {
         let topt = TraceOptions {
             scenario: cli.scenario.map(ScenarioConfig::default_for),
             params,
+            gain_k,
             law_of,
             law: cli.law.as_deref().map(law_arg).transpose()?,
             impulses: cli.impulse_at.as_deref().map(parse_impulses).transpose()?,

@@ -103,8 +103,31 @@ pub fn matched(params: &LawParams, period_s: f64, plant: Plant) -> LawParams {
 
 /// The N-joint parameters of `params` for `scenario`'s plant at the control period `period_s`
 /// (see the module docs: one joint is [`matched`], the leg its geometry's defaults with the same
-/// knobs on every joint, as `controller_node` builds them).
+/// knobs on every joint, as `controller_node` builds them). `gain_k`, when given, is the `gains`
+/// law's K row-major (`N × 2N` numbers: 2 for one joint, 8 for the leg), replacing `params.k`
+/// and the leg's default.
 pub fn joints_params(
+    params: &LawParams,
+    scenario: &ScenarioConfig,
+    period_s: f64,
+    gain_k: Option<&[f64]>,
+) -> Result<JointsParams> {
+    let mut j = joints_defaults(params, scenario, period_s)?;
+    if let Some(k) = gain_k {
+        let n = j.joints();
+        if k.len() != 2 * n * n || !k.iter().all(|x| x.is_finite()) {
+            return Err(LabError::input(format!(
+                "K needs {} finite numbers (N × 2N, row-major) for {n} joint{}, got {k:?}",
+                2 * n * n,
+                if n == 1 { "" } else { "s" }
+            )));
+        }
+        j.k = DMatrix::from_row_slice(n, 2 * n, k);
+    }
+    Ok(j)
+}
+
+fn joints_defaults(
     params: &LawParams,
     scenario: &ScenarioConfig,
     period_s: f64,

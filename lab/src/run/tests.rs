@@ -211,3 +211,24 @@ fn impulse_forces_follow_the_link() {
     );
     assert_eq!(impulse_forces(&one, "upper", 2.0).unwrap(), None);
 }
+
+#[test]
+fn gain_k_sets_the_gain_of_any_joint_count() {
+    let leg = ScenarioConfig::Leg(sim_core::LegConfig::default());
+    let k: Vec<f64> = (1..=8).map(f64::from).collect();
+    let p = joints_params(&LawParams::default(), &leg, 0.02, Some(&k)).unwrap();
+    assert_eq!(p.k.shape(), (2, 4));
+    assert_eq!((p.k[(0, 3)], p.k[(1, 0)]), (4.0, 5.0));
+    assert_eq!(p.period_s, 0.02);
+    let e = joints_params(&LawParams::default(), &leg, 0.02, Some(&[320.0, 25.0])).unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+    assert!(e.to_string().contains("8 finite numbers"), "{e}");
+    // One joint: the same K as `params.k`.
+    let one = ankle(1, false);
+    let via_k = joints_params(&LawParams::default(), &one, 0.02, Some(&[300.0, 20.0])).unwrap();
+    let params = LawParams {
+        k: [300.0, 20.0],
+        ..LawParams::default()
+    };
+    assert_eq!(via_k, joints_params(&params, &one, 0.02, None).unwrap());
+}
