@@ -47,9 +47,9 @@ pub const LINEAR_LIMIT_RAD: f64 = 0.3;
 pub struct TraceSample {
     /// Sim time t_k (s).
     pub t_s: f64,
-    /// q[k] per joint (rad).
+    /// `q[k]` per joint (rad).
     pub position_rad: Joints,
-    /// q̇[k] per joint (rad/s).
+    /// `q̇[k]` per joint (rad/s).
     pub velocity_rad_s: Joints,
     /// Actuator torques held during `[t_k, t_k + h)` (N·m); `None` if unknown (last bag sample).
     pub torque_nm: Option<Joints>,
@@ -69,12 +69,12 @@ impl TraceSample {
         }
     }
 
-    /// θ[k] of the first joint (rad).
+    /// `θ[k]` of the first joint (rad).
     pub fn theta_rad(&self) -> f64 {
         self.position_rad[0]
     }
 
-    /// θ̇[k] of the first joint (rad/s).
+    /// `θ̇[k]` of the first joint (rad/s).
     pub fn omega_rad_s(&self) -> f64 {
         self.velocity_rad_s[0]
     }

@@ -1,21 +1,23 @@
 //! Lab tools for the paper reproduction: everything a user does *after* the stack ran.
 //!
-//! * [`run`] — the **in-process lockstep runner**: a [`sim_core::Scenario`] and a
-//!   [`control::law`] controller stepped in one thread through the sim's own tick sequence
-//!   ([`sim_loop::TickCore`]), with exactly the semantics of
-//!   `sim_node --mode lockstep` + `controller_node` (state `k` → `law.update` → command applied
+//! * [`run`] — the **in-process lockstep runner**: any scenario ([`sim_core::Sim`]: the ankle,
+//!   the falling body, the two-link leg) and an N-joint [`control::law`] controller stepped in
+//!   one thread through the sim's own tick sequence ([`sim_loop::TickCore`]), with exactly the
+//!   semantics of `sim_node --mode lockstep` + `controller_node` (state `k` → `law.update` → command applied
 //!   during tick `k`, impulse during its own tick, no delay), and [`run::run_many`] which runs
 //!   many such worlds in parallel on threads (each thread owns its worlds).
-//! * [`analysis`] — metrics of a θ(t) trace (peak, settle time, stability) and the
-//!   discrete-theory overlay ([`control::theory::predict`] for the law in charge, starting from
-//!   the impulse) with the ODE − theory deviation (RMS, peak).
+//! * [`analysis`] — metrics of a θ(t) trace of one or several joints (peak, settle time,
+//!   stability, per joint) and the discrete-theory overlay ([`control::theory::predict_joints`],
+//!   MIMO for several joints, for the law in charge, starting from the impulse) with the
+//!   ODE − theory deviation per joint (RMS, peak).
 //! * [`bag`] — read a rosbag2 MCAP bag (folder with `<name>_0.mcap` + `metadata.yaml`, or the
 //!   `.mcap` file itself): `/joint_states`, `/active_controller`, `/impulse`.
 //! * [`figure`] — a small declarative figure model rendered with `plotters` to PNG / SVG
 //!   (stacked panels, shaded "controller in charge" spans, captions) and a heat map.
 //! * [`plot`] — the `plot` command's logic (a bag or a run → figure + text summary).
 //! * [`sweep`] — the Fig 11 gain sweep (grid parsing, parallel runs, CSV, heat map).
-//! * [`figures`] — `reproduce figN`: the paper's figures 2, 4, 7, 8, 9, 10, 11.
+//! * [`figures`] — `reproduce figN`: the paper's figures 2, 4, 7, 8, 9, 10, 11, and fig12 (the
+//!   ZOH vs the ODE design model, ankle and leg).
 //!
 //! Units everywhere: angles in rad, rates in rad/s, torques in N·m, time in s (sim time).
 #![forbid(unsafe_code)]

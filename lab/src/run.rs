@@ -28,8 +28,8 @@
 //! model, `R = r·I` and the per-joint knobs (servo gain, target, limit) the same on every joint.
 //!
 //! [`run_many`] runs specs in parallel: `threads` scoped worker threads pull indices from a
-//! shared counter and each builds its own [`Scenario`] (ODE worlds are per thread; `Scenario`
-//! is `Send`). Results come back in spec order.
+//! shared counter and each builds its own [`Sim`] (ODE worlds are per thread; `Sim` is
+//! `Send`). Results come back in spec order.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -148,9 +148,9 @@ pub struct RunSample {
     pub tick: u64,
     /// `k·h` (s).
     pub t_s: f64,
-    /// q[k] per joint (rad).
+    /// `q[k]` per joint (rad).
     pub position_rad: Joints,
-    /// q̇[k] per joint (rad/s).
+    /// `q̇[k]` per joint (rad/s).
     pub velocity_rad_s: Joints,
     /// Actuator torque per joint during tick k (N·m, the sim's `applied_torque_nm`; for the
     /// last sample, the command the law gives for it, not applied).
@@ -189,12 +189,12 @@ impl RunSample {
         }
     }
 
-    /// θ[k] of the first joint (rad): the one-joint scenarios' angle.
+    /// `θ[k]` of the first joint (rad): the one-joint scenarios' angle.
     pub fn theta_rad(&self) -> f64 {
         self.position_rad[0]
     }
 
-    /// θ̇[k] of the first joint (rad/s).
+    /// `θ̇[k]` of the first joint (rad/s).
     pub fn omega_rad_s(&self) -> f64 {
         self.velocity_rad_s[0]
     }
