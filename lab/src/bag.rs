@@ -27,13 +27,16 @@
 //!   *inferred*: the first tick where a trace that starts at rest departs from rest, with the
 //!   torque that explains the jump in θ̇ through the ZOH model
 //!   (`Δθ̇ = B_d[1]·(u + gain·impulse)` plus the free response, with the gain of
-//!   [`crate::run::impulse_gain`]). Several joints are not inferred (give `--impulse-at`).
+//!   [`crate::run::impulse_gain`]). For several joints, the torque on the default link whose
+//!   generalised forces best explain every joint's jump in q̇ ([`infer_impulse_joints`]).
+//!   Inferring cannot tell which link was pushed: a push on another link gives the wrong
+//!   forces; give `--impulse-at` or record `/impulse` then.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use control::law::{Law, LawParams};
-use control::model::Plant;
+use control::law::{JointsParams, Law, LawParams};
+use control::model::{DesignModel, Plant};
 use control::{match_names, Joints, ScenarioKind};
 use mcap::MessageStream;
 use msgs::{JointState, StringMsg, WrenchStamped};
@@ -451,8 +454,12 @@ impl Bag {
                     });
                 }
             }
-        } else if let (1, Ok(plant)) = (nj, plant_of(&scenario)) {
-            if let Some((t, v)) = infer_impulse(&samples, plant, period_s, impulse_gain[0]) {
+        } else {
+            let found = match (nj, plant_of(&scenario)) {
+                (1, Ok(plant)) => infer_impulse(&samples, plant, period_s, impulse_gain[0]),
+                _ => infer_impulse_joints(&samples, &params, impulse_gain),
+            };
+            if let Some((t, v)) = found {
                 inferred = true;
                 impulses.push(on_default(t, v)?);
             }
@@ -469,6 +476,46 @@ impl Bag {
             impulse_gain,
         })
     }
+}
+
+/// [`infer_impulse`] for several joints: the first departure from rest, and the torque `T` on
+/// the default link (generalised forces `T·gain`) that best explains the jump in every joint's
+/// rate through the ZOH model of `params.plant` (least squares over the joints).
+pub fn infer_impulse_joints(
+    samples: &[TraceSample],
+    params: &JointsParams,
+    gain: Joints,
+) -> Option<(f64, f64)> {
+    let rest = |s: &TraceSample| {
+        s.position_rad
+            .as_slice()
+            .iter()
+            .chain(s.velocity_rad_s.as_slice())
+            .all(|v| v.abs() < 1e-9)
+    };
+    if !rest(samples.first()?) {
+        return None;
+    }
+    let n = params.joints();
+    let d = params
+        .plant
+        .discretise(params.period_s, DesignModel::Zoh, 1)
+        .ok()?;
+    let i = samples.windows(2).position(|w| !rest(&w[1]))?;
+    let (s, next) = (samples[i], samples[i + 1]);
+    let (mut num, mut den) = (0.0, 0.0);
+    for r in 0..n {
+        let row = n + r;
+        let mut free = 0.0;
+        for j in 0..n {
+            free += d.a[(row, j)] * s.position_rad[j] + d.a[(row, n + j)] * s.velocity_rad_s[j];
+            free += d.b[(row, j)] * s.torque_nm.map_or(0.0, |u| u[j]);
+        }
+        let bg: f64 = (0..n).map(|j| d.b[(row, j)] * gain[j]).sum();
+        num += bg * (next.velocity_rad_s[r] - free);
+        den += bg * bg;
+    }
+    (den > 0.0).then(|| (s.t_s, num / den))
 }
 
 /// The first departure from rest of a trace that starts at rest, and the impulse that explains

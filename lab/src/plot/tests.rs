@@ -196,6 +196,19 @@ fn plot_of_a_two_joint_bag() {
     assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_file(&png);
+
+    // Without /impulse (a scheduled one is not published), the push on the top link is inferred
+    // from the jump in both rates.
+    write_joints_bag(&dir, &states, &[(0, "lqr")], None);
+    let tr = read_bag(&dir)
+        .unwrap()
+        .to_trace(&TraceOptions::default())
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(tr.impulses_inferred);
+    let i = tr.impulses[0];
+    assert!((i.t_s - 0.1).abs() < 1e-9, "{i:?}");
+    assert!((i.torque_nm - 1.0).abs() < 0.02, "{i:?}");
 }
 
 #[test]
