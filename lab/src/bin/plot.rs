@@ -6,9 +6,14 @@
 //!
 //! ```text
 //! plot BAG_DIR [--out FILE.png] [--svg] [--law-of NAME=LAW,..] [--k K1,K2] [--impulse-at T:TORQUE]
-//! plot --run [--scenario ankle|falling_body] [--law gains] [--k 320,25] [--impulse-at 0:1]
+//! plot --run [--scenario ankle|falling_body|leg] [--law gains] [--k 320,25] [--impulse-at 0:1]
 //!            [--switch-at T:LAW,..] [--duration 5] [--substeps 1] [--no-ground] [--out FILE.png]
 //! ```
+//!
+//! A bag or run of several joints (the leg) gets one θ panel and one torque panel per joint with
+//! the MIMO theory; its laws use the leg's own `Q` and `K` (`q` of `--params` is the one-joint
+//! one; `--k` takes the leg's 2×4 K, 8 numbers) with the other knobs of `--params`
+//! (`design_model`, `r`, …) on every joint.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
@@ -19,7 +24,7 @@ use control::law::{Law, LawParams};
 use lab::analysis::Trace;
 use lab::bag::{read_bag, TraceOptions};
 use lab::plot::{plot_trace, PlotOptions};
-use lab::run::{parse_switches, plant_of, run_in_process, RunSpec};
+use lab::run::{parse_switches, run_in_process, RunSpec};
 use lab::LabError;
 use sim_core::{ScenarioConfig, ScenarioKind};
 use sim_loop::parse_impulses;
@@ -52,7 +57,7 @@ struct Cli {
     /// Bag: map controller names that are not law names, NAME=LAW[,NAME=LAW…].
     #[arg(long)]
     law_of: Option<String>,
-    /// Gain K = K1,K2 of the gains law.
+    /// Gain K of the gains law, row-major: K1,K2 for one joint, the 2×4 K (8 numbers) for the leg.
     #[arg(long)]
     k: Option<String>,
     /// Law parameters as JSON (control::LawParams, e.g. '{"q": [[10,0],[0,1]], "r": 0.1}').
@@ -74,7 +79,7 @@ struct Cli {
     /// Run: control rate (Hz).
     #[arg(long, default_value_t = 30.0)]
     rate: f64,
-    /// Run: no ground plane under the ankle.
+    /// Run: no ground plane under the ankle or the leg.
     #[arg(long)]
     no_ground: bool,
     /// Settle threshold (rad).
@@ -91,33 +96,37 @@ fn law_arg(s: &str) -> lab::Result<Law> {
 }
 
 fn params_from(cli: &Cli) -> lab::Result<LawParams> {
-    let mut p = match &cli.params {
+    let p = match &cli.params {
         Some(j) => serde_json::from_str::<LawParams>(j)
             .map_err(|e| LabError::input(format!("--params: {e}")))?,
         None => LawParams::default(),
     };
-    if let Some(k) = &cli.k {
-        let v: Vec<f64> = k
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| LabError::input(format!("--k '{k}' is not K1,K2")))?;
-        match v.as_slice() {
-            [a, b] if a.is_finite() && b.is_finite() => p.k = [*a, *b],
-            _ => {
-                return Err(LabError::input(format!(
-                    "--k '{k}' must be two finite numbers K1,K2"
-                )))
-            }
-        }
-    }
     Ok(p)
+}
+
+/// `--k`: the numbers of K row-major (2 for one joint, 8 for the leg; the count is checked
+/// against the plant's joints).
+fn gain_k_from(cli: &Cli) -> lab::Result<Option<Vec<f64>>> {
+    let Some(k) = &cli.k else {
+        return Ok(None);
+    };
+    let v: Vec<f64> = k
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| LabError::input(format!("--k '{k}' is not a list of numbers")))?;
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(LabError::input(format!("--k '{k}' must be finite numbers")));
+    }
+    Ok(Some(v))
 }
 
 fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
     let mut sc = ScenarioConfig::default_for(cli.scenario.unwrap_or(ScenarioKind::Ankle));
-    if let ScenarioConfig::Ankle(a) = &mut sc {
-        a.ground = !cli.no_ground;
+    match &mut sc {
+        ScenarioConfig::Ankle(a) => a.ground = !cli.no_ground,
+        ScenarioConfig::Leg(l) => l.ground = !cli.no_ground,
+        ScenarioConfig::FallingBody(_) => {}
     }
     if !(cli.rate.is_finite() && cli.rate > 0.0) {
         return Err(LabError::input(format!(
@@ -134,6 +143,7 @@ fn scenario_of(cli: &Cli) -> lab::Result<ScenarioConfig> {
 
 fn run(cli: &Cli) -> lab::Result<String> {
     let params = params_from(cli)?;
+    let gain_k = gain_k_from(cli)?;
     let opt = PlotOptions {
         title: cli.title.clone(),
         settle_rad: cli.settle_rad,
@@ -157,24 +167,24 @@ fn run(cli: &Cli) -> lab::Result<String> {
         let switches = parse_switches(cli.switch_at.as_deref().unwrap_or(""), &params)?;
         let spec = RunSpec {
             params,
+            gain_k,
             switches,
             impulses,
             ..RunSpec::new(sc, law, 0.0, cli.duration)
         };
         let r = run_in_process(&spec)?;
-        let joint = sc.kind().joint_names()[0];
         let label = format!(
             "in-process lockstep run ({}, {} substep{})",
-            if joint == "ankle" {
-                "ankle"
-            } else {
-                "falling body"
+            match sc.kind() {
+                ScenarioKind::Ankle => "ankle",
+                ScenarioKind::FallingBody => "falling body",
+                ScenarioKind::Leg => "leg",
             },
             cli.substeps,
             if cli.substeps == 1 { "" } else { "s" }
         );
         (
-            Trace::from_run(&r, label, joint),
+            Trace::from_run(&r, label),
             PathBuf::from("out/plots/run.png"),
         )
     } else {
@@ -200,13 +210,10 @@ fn run(cli: &Cli) -> lab::Result<String> {
                 .ok_or_else(|| LabError::input(format!("--law-of '{item}' is not NAME=LAW")))?;
             law_of.push((n.trim().to_string(), law_arg(l.trim())?));
         }
-        let plant = cli
-            .scenario
-            .map(|k| plant_of(&ScenarioConfig::default_for(k)))
-            .transpose()?;
         let topt = TraceOptions {
-            plant,
+            scenario: cli.scenario.map(ScenarioConfig::default_for),
             params,
+            gain_k,
             law_of,
             law: cli.law.as_deref().map(law_arg).transpose()?,
             impulses: cli.impulse_at.as_deref().map(parse_impulses).transpose()?,
