@@ -14,11 +14,12 @@
 //!   `state_from_msg` accepts is finite.
 #![no_main]
 
+use control::{JointsCommand, ScenarioKind};
+use controller_node::adapter::{state_from_msg, JointNames};
 use libfuzzer_sys::fuzz_target;
 use msgs::cdr::{decode, encode};
 use msgs::*;
 use serde::{de::DeserializeOwned, Serialize};
-use sim_core::Actuation;
 use sim_node::wire::{validate_command, validate_impulse, Limits, Origin, MAX_SOURCE_LEN};
 
 const LIMITS: Limits = Limits {
@@ -37,42 +38,66 @@ fn roundtrip<T: Serialize + DeserializeOwned + 'static>(data: &[u8]) -> Option<T
     let once = encode(&v).expect("a decoded value must re-encode");
     let back: T = decode(&once).expect("re-encoded bytes must decode");
     let twice = encode(&back).expect("re-encode");
-    assert_eq!(once, twice, "encode(decode(encode(decode(x)))) != encode(decode(x))");
+    assert_eq!(
+        once, twice,
+        "encode(decode(encode(decode(x)))) != encode(decode(x))"
+    );
     Some(v)
 }
 
+fn within(v: &[f64], max: f64) -> bool {
+    v.iter().all(|x| x.is_finite() && x.abs() <= max)
+}
+
 fn check_command(js: &JointState) {
-    for joint in joints::ALL {
-        if let Ok(c) = validate_command(js, joint, LIMITS, ORIGIN) {
+    for kind in ScenarioKind::ALL {
+        let joints = kind.joint_names();
+        if let Ok(c) = validate_command(js, joints, LIMITS, ORIGIN) {
             assert!(!c.source.is_empty() && c.source.len() <= MAX_SOURCE_LEN);
             assert!(!c.source.chars().any(char::is_control));
-            assert_eq!(js.name.len(), 1);
-            assert_eq!(js.name[0], joint);
+            assert_eq!(js.name.len(), joints.len());
+            assert!(joints.iter().all(|j| js.name.iter().any(|n| n == j)));
             match c.actuation {
-                Actuation::Torque { torque_nm } => {
-                    assert!(torque_nm.is_finite() && torque_nm.abs() <= LIMITS.max_torque_nm)
+                JointsCommand::Torque { torque_nm } => {
+                    assert_eq!(torque_nm.len(), joints.len());
+                    assert!(within(torque_nm.as_slice(), LIMITS.max_torque_nm));
                 }
-                Actuation::Motor {
+                JointsCommand::Motor {
                     velocity_rad_s,
                     max_torque_nm,
                 } => {
-                    assert!(velocity_rad_s.is_finite());
-                    assert!(velocity_rad_s.abs() <= LIMITS.max_velocity_rad_s);
-                    assert!(max_torque_nm.is_finite());
-                    assert!((0.0..=LIMITS.max_torque_nm).contains(&max_torque_nm));
+                    assert!(within(velocity_rad_s.as_slice(), LIMITS.max_velocity_rad_s));
+                    assert!(within(max_torque_nm.as_slice(), LIMITS.max_torque_nm));
+                    assert!(max_torque_nm.as_slice().iter().all(|t| *t >= 0.0));
                 }
             }
         }
+        let mut model = JointNames::fixed(joints);
+        if let Ok(s) = state_from_msg(js, &mut model) {
+            assert!(
+                s.position_rad.is_finite() && s.velocity_rad_s.is_finite() && s.stamp_s.is_finite()
+            );
+        }
     }
-    if let Ok(s) = controller_node::adapter::state_from_msg(js, None) {
-        assert!(s.position_rad.is_finite() && s.velocity_rad_s.is_finite() && s.stamp_s.is_finite());
+    let mut learned = JointNames::learned(1);
+    if let Ok(s) = state_from_msg(js, &mut learned) {
+        assert!(
+            s.position_rad.is_finite() && s.velocity_rad_s.is_finite() && s.stamp_s.is_finite()
+        );
     }
 }
 
 fn check_impulse(w: &WrenchStamped) {
     // Sim time 5 s, wall clock ~2023: the two reference clocks of the sim.
     for (sim_ns, wall_ns) in [(5_000_000_000_i64, 1_700_000_000_000_000_000_i64), (0, 0)] {
-        if let Ok(t) = validate_impulse(w, sim_ns, wall_ns, LIMITS.max_torque_nm) {
+        if let Ok((t, link)) = validate_impulse(
+            w,
+            sim_ns,
+            wall_ns,
+            LIMITS.max_torque_nm,
+            &sim_core::ALL_LINKS,
+        ) {
+            assert!(link < sim_core::ALL_LINKS.len());
             assert!(t.iter().all(|c| c.is_finite()));
             assert!(t.iter().map(|c| c * c).sum::<f64>().sqrt() <= LIMITS.max_torque_nm);
         }
