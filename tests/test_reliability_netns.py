@@ -220,9 +220,9 @@ def test_link_cut_without_failover_applies_fallback_then_resumes(lab):
 @pytest.mark.timeout(600)
 @pytest.mark.skipif(not LONG, reason="long form: STACK_LONG_TESTS=1")
 def test_outage_longer_than_the_participant_lease_recovers(lab):
-    """A 75 s outage: longer than the participant lease RustDDS announces
-    (5 x its 10 s SPDP period = 50 s), so both sides drop each other from
-    discovery and must rediscover when the link returns."""
+    """A 75 s outage: longer than any participant lease in play (our nodes'
+    6 s default, RustDDS's own 50 s, Fast DDS's 20 s), so both sides drop
+    each other from discovery and must rediscover when the link returns."""
     stack, lab = lab
     sim, a, b, obs = start_hosts(stack, lab, "--failover", "gains")
     lab.cut("ctl_a")
