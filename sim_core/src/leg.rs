@@ -187,7 +187,16 @@ fn joint_field(i: usize, field: &'static str) -> &'static str {
 }
 
 fn check_leg_input(input: &LegTickInput) -> Result<(), SimError> {
-    for (i, a) in input.actuation.iter().enumerate() {
+    check_leg_parts(&input.actuation, &[input.impulse_torque_nm])
+}
+
+/// Check the per-joint actuation and the impulse torques (one per link pushed) of a leg tick;
+/// an error names the joint.
+pub(crate) fn check_leg_parts(
+    actuation: &[Actuation; 2],
+    impulses_nm: &[[f64; 3]],
+) -> Result<(), SimError> {
+    for (i, a) in actuation.iter().enumerate() {
         check_input(&TickInput {
             actuation: *a,
             impulse_torque_nm: [0.0; 3],
@@ -200,10 +209,13 @@ fn check_leg_input(input: &LegTickInput) -> Result<(), SimError> {
             e => e,
         })?;
     }
-    check_input(&TickInput {
-        actuation: Actuation::default(),
-        impulse_torque_nm: input.impulse_torque_nm,
-    })
+    for t in impulses_nm {
+        check_input(&TickInput {
+            actuation: Actuation::default(),
+            impulse_torque_nm: *t,
+        })?;
+    }
+    Ok(())
 }
 
 impl Leg {

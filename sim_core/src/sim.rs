@@ -7,10 +7,10 @@
 //! one-joint scenarios are exactly [`Scenario::tick`] (same bits), the leg is [`Leg::tick`].
 
 use control::leg::Link;
-use control::{Joints, JointsCommand, JointsState};
+use control::{Joints, JointsCommand, JointsState, ScenarioKind};
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::check_input;
+use crate::leg::check_leg_parts;
 use crate::{
     Actuation, BodyPose, Leg, LegTickOutput, Scenario, ScenarioConfig, SimError, TickInput,
     TickOutput,
@@ -192,16 +192,8 @@ impl Sim {
                 })?
                 .into(),
             Sim::Leg(l) => {
-                for i in 0..2 {
-                    check_input(&per_joint(i))?;
-                }
-                for t in input.impulse_torque_nm {
-                    check_input(&TickInput {
-                        impulse_torque_nm: t,
-                        ..TickInput::default()
-                    })?;
-                }
                 let actuation = [per_joint(0).actuation, per_joint(1).actuation];
+                check_leg_parts(&actuation, &input.impulse_torque_nm)?;
                 l.tick_links(actuation, input.impulse_torque_nm)?.into()
             }
         })
@@ -225,7 +217,10 @@ impl Sim {
 
     /// The joints, in state and command order: `[ankle]`, `[hip]` or `[ankle, hip]`.
     pub fn joint_names(&self) -> &'static [&'static str] {
-        self.config().kind().joint_names()
+        match self {
+            Sim::Single(s) => s.config().kind().joint_names(),
+            Sim::Leg(_) => ScenarioKind::Leg.joint_names(),
+        }
     }
 
     /// Number of joints.
@@ -269,7 +264,10 @@ impl Sim {
 
     /// The control period h (s).
     pub fn period_s(&self) -> f64 {
-        self.config().common().control_period_s
+        match self {
+            Sim::Single(s) => s.config().common().control_period_s,
+            Sim::Leg(l) => l.config().common.control_period_s,
+        }
     }
 
     /// The ODE step (s) = control period / substeps.
