@@ -112,6 +112,9 @@ pub struct Span {
 pub struct Trace {
     /// What it is (bag path or run description), for titles.
     pub source: String,
+    /// The robot's namespace when it comes from a bag of robots in namespaces (`/robot2`);
+    /// `None` for the root namespace and in-process runs.
+    pub robot: Option<String>,
     /// Joint names, in state order (`[ankle]`, `[hip]`, `[ankle, hip]`).
     pub joints: Vec<String>,
     /// Control period h (s).
@@ -155,6 +158,7 @@ impl Trace {
         let gain = run.impulse_gain;
         Trace {
             source: source.into(),
+            robot: None,
             joints: run.joint_names.clone(),
             period_s: h,
             samples: run
@@ -546,6 +550,7 @@ mod tests {
     fn trace(theta: &[f64]) -> Trace {
         Trace {
             source: "t".into(),
+            robot: None,
             joints: vec!["ankle".into()],
             period_s: 0.1,
             samples: theta

@@ -2,9 +2,11 @@
 //!
 //! The path is either a bag folder (every `*.mcap` in it is read, in name order; `metadata.yaml`
 //! is not needed) or one `.mcap` file. Messages are decoded from CDR with [`msgs::cdr`]:
-//! `/joint_states` (`sensor_msgs/msg/JointState`), `/active_controller` (`std_msgs/msg/String`)
-//! and `/impulse` (`geometry_msgs/msg/WrenchStamped`); other topics are counted only. A file cut
-//! short (a killed recorder) is read up to the damage, with a warning.
+//! `joint_states` (`sensor_msgs/msg/JointState`), `active_controller` (`std_msgs/msg/String`)
+//! and `impulse` (`geometry_msgs/msg/WrenchStamped`), per robot: a bag of several robots in
+//! namespaces (`/robot1/joint_states`, `/robot2/joint_states`, …) is read robot by robot
+//! ([`robots`]), and [`read_bag`] gives one of them, never a mix; other topics are counted only.
+//! A file cut short (a killed recorder) is read up to the damage, with a warning.
 //!
 //! # From messages to a [`Trace`]
 //! * The joints are the `name`s of the first `/joint_states` (`[ankle]`, `[hip]` or
@@ -46,6 +48,10 @@ use crate::analysis::{Span, Trace, TraceImpulse, TraceSample};
 use crate::run::{impulse_forces, joints_params, plant_of, Impulse};
 use crate::{LabError, Result};
 
+pub mod robots;
+
+pub use robots::{normalize_namespace, Recording};
+
 /// One `/joint_states` message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointStateMsg {
@@ -83,18 +89,20 @@ pub struct ImpulseMsg {
     pub link: String,
 }
 
-/// The decoded content of a bag.
+/// The decoded messages of one robot of a bag.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Bag {
     /// Where it was read from.
     pub path: PathBuf,
+    /// The robot's namespace (`/` for the root namespace, `/robot2` for `/robot2/joint_states`).
+    pub namespace: String,
     /// `/joint_states`, in log order.
     pub joint_states: Vec<JointStateMsg>,
     /// `/active_controller`, in log order.
     pub active: Vec<ActiveMsg>,
     /// `/impulse`, in log order.
     pub impulses: Vec<ImpulseMsg>,
-    /// Message count per topic (all topics).
+    /// Message count per topic (all topics of the bag, every robot's).
     pub counts: BTreeMap<String, usize>,
     /// Problems met while reading (truncation, undecodable messages).
     pub warnings: Vec<String>,
@@ -125,11 +133,18 @@ fn mcap_files(path: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Read and decode a bag (see the module docs).
-pub fn read_bag(path: &Path) -> Result<Bag> {
-    let mut bag = Bag {
+/// Read and decode one robot of a bag: the one in `namespace` or, without one, the only robot
+/// of the bag ([`Recording::robot`]; several robots without a namespace are an error listing
+/// them).
+pub fn read_bag(path: &Path, namespace: Option<&str>) -> Result<Bag> {
+    read_recording(path)?.robot(namespace)
+}
+
+/// Read and decode every robot of a bag (see the module docs).
+pub fn read_recording(path: &Path) -> Result<Recording> {
+    let mut bag = Recording {
         path: path.to_path_buf(),
-        ..Bag::default()
+        ..Recording::default()
     };
     for file in mcap_files(path)? {
         let bytes = std::fs::read(&file)
@@ -163,7 +178,14 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
             if m.channel.message_encoding != "cdr" {
                 continue;
             }
-            let ok = match topic {
+            let Some((namespace, stack_topic)) = robots::robot_topic(topic) else {
+                continue;
+            };
+            let robot = bag.robots.entry(namespace.clone()).or_insert_with(|| Bag {
+                namespace,
+                ..Bag::default()
+            });
+            let ok = match stack_topic {
                 msgs::topics::JOINT_STATES => match msgs::cdr::decode::<JointState>(&m.data) {
                     Ok(js) => {
                         // A state without positions or with mismatched lengths is not one
@@ -179,7 +201,7 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
                                     .map(|i| v.get(i).copied().unwrap_or(missing))
                                     .collect()
                             };
-                            bag.joint_states.push(JointStateMsg {
+                            robot.joint_states.push(JointStateMsg {
                                 log_ns: m.log_time,
                                 t_s: js.header.stamp.as_secs_f64(),
                                 velocity: per_joint(&js.velocity, f64::NAN),
@@ -194,7 +216,7 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
                 },
                 msgs::topics::ACTIVE_CONTROLLER => match msgs::cdr::decode::<StringMsg>(&m.data) {
                     Ok(s) => {
-                        bag.active.push(ActiveMsg {
+                        robot.active.push(ActiveMsg {
                             log_ns: m.log_time,
                             name: s.data,
                         });
@@ -205,7 +227,7 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
                 msgs::topics::IMPULSE => match msgs::cdr::decode::<WrenchStamped>(&m.data) {
                     Ok(w) => {
                         let t = w.wrench.torque;
-                        bag.impulses.push(ImpulseMsg {
+                        robot.impulses.push(ImpulseMsg {
                             log_ns: m.log_time,
                             torque: [t.x, t.y, t.z],
                             link: w.header.frame_id,
@@ -227,9 +249,11 @@ pub fn read_bag(path: &Path) -> Result<Bag> {
             ));
         }
     }
-    bag.joint_states.sort_by_key(|m| m.log_ns);
-    bag.active.sort_by_key(|m| m.log_ns);
-    bag.impulses.sort_by_key(|m| m.log_ns);
+    for robot in bag.robots.values_mut() {
+        robot.joint_states.sort_by_key(|m| m.log_ns);
+        robot.active.sort_by_key(|m| m.log_ns);
+        robot.impulses.sort_by_key(|m| m.log_ns);
+    }
     Ok(bag)
 }
 
@@ -283,6 +307,20 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 impl Bag {
+    /// The name of one of the stack's robot topics ([`msgs::topics::JOINT_STATES`], …) for this
+    /// robot: `/robot2/joint_states` in `/robot2`, `/joint_states` in the root namespace.
+    pub fn topic(&self, stack_topic: &str) -> String {
+        match self.namespace.as_str() {
+            "" | robots::ROOT => stack_topic.to_string(),
+            ns => format!("{ns}{stack_topic}"),
+        }
+    }
+
+    /// The namespace for titles and summaries: `None` in the root namespace.
+    pub fn robot(&self) -> Option<String> {
+        (!matches!(self.namespace.as_str(), "" | robots::ROOT)).then(|| self.namespace.clone())
+    }
+
     /// Reduce to a [`Trace`] (see the module docs).
     pub fn to_trace(&self, opt: &TraceOptions) -> Result<Trace> {
         let joints: Vec<String> = match &opt.joint {
@@ -293,8 +331,9 @@ impl Bag {
                 .map(|m| m.names.clone())
                 .ok_or_else(|| {
                     LabError::input(format!(
-                        "bag {} has no /joint_states messages",
-                        self.path.display()
+                        "bag {} has no {} messages",
+                        self.path.display(),
+                        self.topic(msgs::topics::JOINT_STATES)
                     ))
                 })?,
         };
@@ -334,8 +373,9 @@ impl Bag {
         let mut js: Vec<JointStateMsg> = self.joint_states.iter().filter_map(in_order).collect();
         if js.is_empty() {
             return Err(LabError::input(format!(
-                "bag {} has no /joint_states for joint '{}'",
+                "bag {} has no {} for joint '{}'",
                 self.path.display(),
+                self.topic(msgs::topics::JOINT_STATES),
                 joints.join("', '")
             )));
         }
@@ -466,6 +506,7 @@ impl Bag {
         }
         Ok(Trace {
             source: self.path.display().to_string(),
+            robot: self.robot(),
             joints,
             period_s,
             samples,

@@ -11,7 +11,8 @@
 //!   MIMO for several joints, for the law in charge, starting from the impulse) with the
 //!   ODE − theory deviation per joint (RMS, peak).
 //! * [`bag`] — read a rosbag2 MCAP bag (folder with `<name>_0.mcap` + `metadata.yaml`, or the
-//!   `.mcap` file itself): `/joint_states`, `/active_controller`, `/impulse`.
+//!   `.mcap` file itself): `joint_states`, `active_controller`, `impulse`, robot by robot when
+//!   the robots are in namespaces (`/robot1/joint_states`, …).
 //! * [`figure`] — a small declarative figure model rendered with `plotters` to PNG / SVG
 //!   (stacked panels, shaded "controller in charge" spans, captions) and a heat map.
 //! * [`plot`] — the `plot` command's logic (a bag or a run → figure + text summary).
@@ -47,6 +48,9 @@ pub enum LabError {
     /// A malformed `--impulse-at` schedule.
     #[error(transparent)]
     Schedule(#[from] sim_loop::ScheduleError),
+    /// A robot namespace that is not a ROS namespace.
+    #[error("namespace: {0}")]
+    Namespace(#[from] msgs::ros_args::NameError),
     /// Rendering a figure failed.
     #[error("plot: {0}")]
     Plot(String),
@@ -75,7 +79,8 @@ impl LabError {
             LabError::Input(_)
             | LabError::Sim(_)
             | LabError::Control(_)
-            | LabError::Schedule(_) => 2,
+            | LabError::Schedule(_)
+            | LabError::Namespace(_) => 2,
             _ => 1,
         }
     }

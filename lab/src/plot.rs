@@ -173,8 +173,12 @@ pub fn trace_figure(trace: &Trace, ov: &[Overlay], m: &[Metrics], opt: &PlotOpti
             [one] => format!("joint '{one}'"),
             many => format!("joints {}", many.join(", ")),
         };
+        let robot = trace
+            .robot
+            .as_deref()
+            .map_or(String::new(), |ns| format!(" {ns}"));
         format!(
-            "{} — {joints}, {:.0} Hz",
+            "{}{robot} — {joints}, {:.0} Hz",
             display_name(&trace.source),
             1.0 / trace.period_s
         )

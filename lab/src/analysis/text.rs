@@ -56,8 +56,12 @@ pub fn summary(trace: &Trace, m: &[Metrics], ov: &[Overlay], notes: &[String]) -
                 .join(", ")
         ),
     };
+    let robot = trace
+        .robot
+        .as_deref()
+        .map_or(String::new(), |ns| format!(", robot {ns}"));
     s.push_str(&format!(
-        "{}: {joints}, {} samples, t = {:.3}–{:.3} s at {:.1} Hz\n",
+        "{}{robot}: {joints}, {} samples, t = {:.3}–{:.3} s at {:.1} Hz\n",
         trace.source,
         trace.samples.len(),
         t0,

@@ -5,7 +5,8 @@
 //! Bad input: one line on stderr, exit 2.
 //!
 //! ```text
-//! plot BAG_DIR [--out FILE.png] [--svg] [--law-of NAME=LAW,..] [--k K1,K2] [--impulse-at T:TORQUE]
+//! plot BAG_DIR [--namespace NS] [--out FILE.png] [--svg] [--law-of NAME=LAW,..] [--k K1,K2]
+//!              [--impulse-at T:TORQUE]
 //! plot --run [--scenario ankle|falling_body|leg] [--law gains] [--k 320,25] [--impulse-at 0:1]
 //!            [--switch-at T:LAW,..] [--duration 5] [--substeps 1] [--no-ground] [--out FILE.png]
 //! ```
@@ -14,6 +15,11 @@
 //! the MIMO theory; its laws use the leg's own `Q` and `K` (`q` of `--params` is the one-joint
 //! one; `--k` takes the leg's 2×4 K, 8 numbers) with the other knobs of `--params`
 //! (`design_model`, `r`, …) on every joint.
+//!
+//! A bag of several robots in namespaces (`record` of `/robot1/joint_states`,
+//! `/robot2/joint_states`, …) is plotted one robot at a time: `--namespace /robot2` (or
+//! `robot2`); without it such a bag is refused with the namespaces it holds. A bag of one robot
+//! needs no flag, whatever its namespace.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
@@ -42,6 +48,11 @@ struct Cli {
     /// Run an in-process lockstep run instead of reading a bag.
     #[arg(long)]
     run: bool,
+    /// Bag: the robot to plot, by its namespace (`/robot2` or `robot2`: the topics
+    /// `/robot2/joint_states`, ...; `/` for the root namespace). Needed when the bag holds
+    /// several robots.
+    #[arg(long, visible_alias = "ns", value_name = "NS", conflicts_with = "run")]
+    namespace: Option<String>,
     /// Output PNG (default: <bag>.png next to the bag, or out/plots/run.png).
     #[arg(long, short)]
     out: Option<PathBuf>,
@@ -192,7 +203,7 @@ fn run(cli: &Cli) -> lab::Result<String> {
             .bag
             .clone()
             .ok_or_else(|| LabError::input("give a bag folder or --run"))?;
-        let bag = read_bag(&path)?;
+        let bag = read_bag(&path, cli.namespace.as_deref())?;
         for w in &bag.warnings {
             eprintln!("plot: warning: {w}");
         }
@@ -223,7 +234,11 @@ fn run(cli: &Cli) -> lab::Result<String> {
         let name = path.file_name().map_or("bag".to_string(), |n| {
             n.to_string_lossy().trim_end_matches(".mcap").to_string()
         });
-        let out = path.with_file_name(format!("{name}.png"));
+        // One image per robot: `bag_robot2.png` next to `bag`.
+        let robot = bag.robot().map_or(String::new(), |ns| {
+            format!("_{}", ns.trim_start_matches('/').replace('/', "_"))
+        });
+        let out = path.with_file_name(format!("{name}{robot}.png"));
         (trace, out)
     };
     let png = cli.out.clone().unwrap_or(default_out);

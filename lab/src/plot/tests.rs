@@ -66,7 +66,7 @@ fn plot_of_a_bag_with_a_switch() {
     let dir = std::env::temp_dir().join(format!("lab_plotbag_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     write_bag(&dir, &states, &[(0, "open_loop"), (15, "gains")], None);
-    let tr = read_bag(&dir)
+    let tr = read_bag(&dir, None)
         .unwrap()
         .to_trace(&TraceOptions::default())
         .unwrap();
@@ -132,7 +132,7 @@ fn plot_of_a_two_joint_bag() {
     let dir = std::env::temp_dir().join(format!("lab_plotleg_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     write_joints_bag(&dir, &states, &[(0, "lqr")], Some((3, 1.0, "upper")));
-    let tr = read_bag(&dir)
+    let tr = read_bag(&dir, None)
         .unwrap()
         .to_trace(&TraceOptions::default())
         .unwrap();
@@ -200,7 +200,7 @@ fn plot_of_a_two_joint_bag() {
     // Without /impulse (a scheduled one is not published), the push on the top link is inferred
     // from the jump in both rates.
     write_joints_bag(&dir, &states, &[(0, "lqr")], None);
-    let tr = read_bag(&dir)
+    let tr = read_bag(&dir, None)
         .unwrap()
         .to_trace(&TraceOptions::default())
         .unwrap();
