@@ -94,3 +94,66 @@ def test_sigint_stops_bench_and_its_children(require_bins, stack, tmp_path):
         time.sleep(0.1)
     assert not _children_with(str(logs)), _children_with(str(logs))
     assert not (tmp_path / "r.json").exists()
+
+
+def test_robots_quick_run_measures_each_count_and_keeps_the_other_results(require_bins, stack, tmp_path):
+    out = tmp_path / "results.json"
+    logs = tmp_path / "logs"
+    # The robots key is merged into an existing results file: the other keys stay.
+    out.write_text(json.dumps({"rust": [{"scenario": "30hz"}], "robots": {"stale": True}}))
+    readme = tmp_path / "README.md"
+    readme.write_text("# bench\n\nkept text\n")
+    p = stack.run("bench-robots", "bench", "--robots", "1,2", "--quick", "--robots-all", "--out", out,
+                  "--readme", readme, "--log-dir", logs, timeout=150, grace=15).completed()
+    assert p.returncode == 0, f"rc {p.returncode}\nstderr:\n{p.stderr[-4000:]}"
+    r = json.loads(out.read_text())
+    assert r["rust"] == [{"scenario": "30hz"}], "the other keys are kept"
+    rb = r["robots"]
+    assert rb["quick"] is True and rb["asked"] == [1, 2] and rb["rate_hz"] == 30
+    runs = {e["n"]: e for e in rb["runs"]}
+    assert set(runs) == {1, 2}, list(runs)
+    for n, e in runs.items():
+        assert e["error"] is None, e["error"]
+        assert e["processes"] == 3 * n
+        assert [x["namespace"] for x in e["robots"]] == [f"/robot{k}" for k in range(1, n + 1)]
+        # Every robot's loop closed and its window was measured (how well it held is the
+        # benchmark's business, not the test's).
+        assert all(x["closed"] and x["ticks"] > 0 for x in e["robots"]), e["robots"]
+        assert e["discovery_s"] is not None and e["discovery_s"] > 0
+        assert e["held"] == (e["stale"] == 0 and e["overruns"] == 0)
+        for kind in ("sim", "controller"):
+            u = e[kind]
+            assert u["processes"] == (n if kind == "sim" else 2 * n), (kind, u)
+            assert u["rss_kb_max"] > 0 and u["threads_max"] >= 1 and u["fds_max"] > 0, (kind, u)
+    assert rb["held_up_to"] in (None, 1, 2)
+    text = readme.read_text()
+    assert text.startswith("# bench\n\nkept text\n"), text[:200]
+    assert "<!-- bench:robots:begin" in text and "| robots | held |" in text
+    assert "| robots | held |" in p.stdout, "the table is printed"
+    assert not _children_with(str(logs)), "children left running"
+
+
+def test_robots_run_refuses_bad_counts_and_other_sections(require_bins, stack, tmp_path):
+    for args in (["--robots", "0"], ["--robots", "40"], ["--robots", "1", "--only", "30,robots"]):
+        p = stack.run("bench-bad", "bench", *args, "--out", tmp_path / "r.json", "--no-readme", timeout=30).completed()
+        assert p.returncode == 1 and "--robots" in p.stderr, (args, p.returncode, p.stderr)
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_sigint_stops_a_robots_run_and_all_its_children(require_bins, stack, tmp_path):
+    logs = tmp_path / "logs"
+    p = stack.start("bench", "bench", "--robots", "4", "--segment-s", "60", "--out", tmp_path / "r.json",
+                    "--no-readme", "--log-dir", logs, separate_stderr=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and sum("sim_node" in c for c in _children_with(str(logs))) < 4:
+        time.sleep(0.1)
+    assert sum("sim_node" in c for c in _children_with(str(logs))) == 4, _children_with(str(logs))
+    time.sleep(2.0)  # into the window
+    p.signal(signal.SIGINT)
+    rc = p.wait(15)
+    assert rc == 130, p.output()
+    deadline = time.monotonic() + 5
+    while _children_with(str(logs)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _children_with(str(logs)), _children_with(str(logs))
+    assert not (tmp_path / "r.json").exists()

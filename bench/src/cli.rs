@@ -43,9 +43,19 @@ pub struct Cli {
     #[arg(long)]
     pub timer_slack_ns: Option<u64>,
     /// Run only these sections (comma list of: ode, inproc, 30, 1k, peers, search, max,
-    /// lockstep, viz).
+    /// lockstep, viz; or `robots`, which runs alone: see `--robots`).
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
+    /// The robots scale measurement alone, for these robot counts in order (default with
+    /// `--only robots`: 1,2,4,8,16,32): N robots (sim + active controller + standby, 30 Hz, real
+    /// time) in /robot1…/robotN on one fresh domain each, stopping at the first N that does not
+    /// hold. Writes the `robots` key of `--out` (the other keys are kept) and its own README
+    /// section.
+    #[arg(long, value_delimiter = ',', value_name = "N,N,...")]
+    pub robots: Vec<u32>,
+    /// With `--robots`: measure every N of the list, also after one did not hold.
+    #[arg(long)]
+    pub robots_all: bool,
     /// Override the measured length of every real-time segment, s.
     #[arg(long)]
     pub segment_s: Option<f64>,
@@ -144,6 +154,33 @@ impl Cli {
     /// Whether section `name` runs.
     pub fn wants(&self, name: &str) -> bool {
         self.only.is_empty() || self.only.iter().any(|s| s == name)
+    }
+
+    /// The robot counts of the robots measurement, if this run is one (`--robots` or
+    /// `--only robots`); an error for a run that mixes it with other sections or asks for a
+    /// count outside `1..=max`.
+    pub fn robot_counts(&self, default: &[u32], max: u32) -> Result<Option<Vec<u32>>, String> {
+        let by_only = self.only.iter().any(|s| s == "robots");
+        if self.robots.is_empty() && !by_only {
+            return Ok(None);
+        }
+        if self.only.iter().any(|s| s != "robots") {
+            return Err(format!(
+                "--robots runs alone: drop the other sections from --only ({})",
+                self.only.join(",")
+            ));
+        }
+        let list = if self.robots.is_empty() {
+            default.to_vec()
+        } else {
+            self.robots.clone()
+        };
+        if let Some(bad) = list.iter().find(|n| **n == 0 || **n > max) {
+            return Err(format!(
+                "--robots {bad}: each count must be 1..={max} (3 DDS participants per robot;                  RustDDS has 120 participant ids per domain and host)"
+            ));
+        }
+        Ok(Some(list))
     }
 }
 
@@ -249,6 +286,31 @@ mod tests {
         assert!(why.contains("/nonexistent/python"), "{why}");
         assert!(why.contains("launch_scripts/setup.sh"), "{why}");
         assert!(!why.contains('\n'), "{why}");
+    }
+
+    #[test]
+    fn robot_counts_come_from_robots_or_only_and_run_alone() {
+        let counts = |args: &[&str]| {
+            let mut v = vec!["bench"];
+            v.extend_from_slice(args);
+            Cli::parse_from(v).robot_counts(&[1, 2, 4], 39)
+        };
+        assert_eq!(counts(&[]), Ok(None));
+        assert_eq!(counts(&["--only", "30"]), Ok(None));
+        assert_eq!(counts(&["--robots", "1,8,16"]), Ok(Some(vec![1, 8, 16])));
+        assert_eq!(counts(&["--only", "robots"]), Ok(Some(vec![1, 2, 4])));
+        assert_eq!(
+            counts(&["--only", "robots", "--robots", "3"]),
+            Ok(Some(vec![3]))
+        );
+        for bad in [
+            &["--robots", "0"][..],
+            &["--robots", "2,40"],
+            &["--robots", "2", "--only", "30,robots"],
+        ] {
+            let why = counts(bad).expect_err("refused");
+            assert!(why.contains("--robots"), "{why}");
+        }
     }
 
     #[test]

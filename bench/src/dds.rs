@@ -310,8 +310,8 @@ pub fn run_segment(
     };
     let baseline: Option<DiagSample> = diag_samples
         .iter()
-        .copied()
-        .find(|d| d.ticks >= threshold && d.ticks < totals.ticks);
+        .find(|d| d.ticks >= threshold && d.ticks < totals.ticks)
+        .cloned();
     let (start_tick, overruns, exact, window_from) = match baseline {
         Some(b) => (
             b.ticks,

@@ -5,6 +5,9 @@
 //! overrun count, the bench records every diagnostics sample (`ticks`, `overruns`) with its
 //! local receive time and subtracts the sample at the start of the measured window. The sim
 //! publishes at 1 Hz and at once on watchdog transitions.
+//!
+//! Each sample names its sim (the status name's node part: `sim`, `robot3/sim`), so one
+//! listener serves a domain of many robots.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -16,10 +19,15 @@ use msgs::{qos, topics, DiagnosticArray, RosMessage};
 use ros2_client::{Name, NodeName, NodeOptions};
 
 /// One received `/diagnostics` sample of the sim's loop status.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct DiagSample {
     /// Local receive time.
     pub at: Instant,
+    /// The sim it comes from: its fully qualified node name without the leading `/` (`sim`,
+    /// `robot3/sim`), as its status names carry it.
+    pub sim: String,
+    /// Commands of the active controller applied so far (> 0: the loop has closed).
+    pub applied: u64,
     /// Ticks done.
     pub ticks: u64,
     /// Overruns so far.
@@ -37,10 +45,10 @@ pub struct DiagListener {
     thread: Option<JoinHandle<anyhow::Result<()>>>,
 }
 
-fn value(arr: &DiagnosticArray, suffix: &str, key: &str) -> Option<u64> {
+fn value(arr: &DiagnosticArray, name: &str, key: &str) -> Option<u64> {
     arr.status
         .iter()
-        .filter(|s| s.name.ends_with(suffix))
+        .filter(|s| s.name == name)
         .flat_map(|s| s.values.iter())
         .find(|kv| kv.key == key)
         .and_then(|kv| kv.value.parse().ok())
@@ -48,14 +56,23 @@ fn value(arr: &DiagnosticArray, suffix: &str, key: &str) -> Option<u64> {
 
 fn parse(arr: &DiagnosticArray, at: Instant) -> Option<DiagSample> {
     use msgs::diagnostics::{self as key, status};
-    let loop_ = format!(": {}", status::LOOP);
-    let commands = format!(": {}", status::COMMANDS);
+    let loop_suffix = format!(": {}", status::LOOP);
+    // The sim's array: its loop status names it (every status of one array is one sim's).
+    let sim = arr
+        .status
+        .iter()
+        .find_map(|s| s.name.strip_suffix(&loop_suffix))?
+        .to_owned();
+    let loop_ = format!("{sim}: {}", status::LOOP);
+    let commands = format!("{sim}: {}", status::COMMANDS);
     Some(DiagSample {
         at,
         ticks: value(arr, &loop_, key::TICKS)?,
         overruns: value(arr, &loop_, key::OVERRUNS)?,
         stale: value(arr, &commands, key::STALE_TICKS).unwrap_or(0),
         fallback: value(arr, &commands, key::FALLBACK_TICKS).unwrap_or(0),
+        applied: value(arr, &commands, key::APPLIED_COMMANDS).unwrap_or(0),
+        sim,
     })
 }
 
@@ -106,6 +123,14 @@ impl DiagListener {
             samples,
             thread: Some(thread),
         })
+    }
+
+    /// The samples so far, in arrival order (the listener keeps running).
+    pub fn snapshot(&self) -> Vec<DiagSample> {
+        self.samples
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// Stop and return the samples in arrival order.

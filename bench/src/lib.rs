@@ -14,14 +14,17 @@
 //! 6. RSS and CPU% of `sim_node` and the controller (from `/proc`);
 //! 7. the live view's delay, a state on DDS → its `viz` WebSocket frame ([`viz`]);
 //! 8. the peers of our 1 kHz round trip in the same run: Cyclone DDS `ddsperf` ping/pong and a
-//!    raw UDP ping-pong between two processes ([`peers`]).
+//!    raw UDP ping-pong between two processes ([`peers`]);
+//! 9. on its own (`bench --robots 1,2,4,…`): how many robots (sim + active controller +
+//!    standby, 30 Hz) one domain on this host holds, with CPU, RSS, threads and discovery time
+//!    per N ([`robots`]).
 //!
 //! Module map: [`cli`] (flags, durations), [`procs`] (child processes: own process group, killed
 //! on drop / SIGINT / parent death), [`diag`] (a `/diagnostics` listener, for overrun counts
 //! after warm-up), [`logs`] (parsing the latency CSV and log lines), [`stats`] (percentiles),
 //! [`dds`] (one segment / one lockstep run), [`plan`] (the whole run, alternation, rate search),
 //! [`report`] (JSON, table, README section), [`viz`] (the live view's segment), [`peers`]
-//! (ddsperf, UDP).
+//! (ddsperf, UDP), [`robots`] (the scale measurement and its own JSON key and README section).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -34,5 +37,6 @@ pub mod peers;
 pub mod plan;
 pub mod procs;
 pub mod report;
+pub mod robots;
 pub mod stats;
 pub mod viz;

@@ -106,6 +106,12 @@ fn seg_line(s: &Segment) -> String {
 
 /// Run the benchmark as `cli` asks.
 pub fn run(cli: &Cli) -> anyhow::Result<()> {
+    let counts = cli
+        .robot_counts(&crate::robots::DEFAULT_COUNTS, crate::robots::MAX_ROBOTS)
+        .map_err(anyhow::Error::msg)?;
+    if let Some(counts) = counts {
+        return crate::robots::run(cli, &counts);
+    }
     let t0 = Instant::now();
     let d = cli.durations();
     let repo = cli::repo_root();
@@ -474,6 +480,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         skipped,
         targets: Vec::new(),
         errors,
+        robots: crate::robots::kept_from(&out),
     };
     results.derive();
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {

@@ -230,6 +230,8 @@ pub struct ProcSample {
     pub cpu_ticks: u64,
     /// VmRSS, kB.
     pub rss_kb: u64,
+    /// Threads of the process.
+    pub threads: u32,
 }
 
 /// Read `/proc/PID/stat` and `/proc/PID/status` (None if the process is gone).
@@ -242,17 +244,25 @@ pub fn sample_proc(pid: u32) -> Option<ProcSample> {
     let utime: u64 = f.get(11)?.parse().ok()?;
     let stime: u64 = f.get(12)?.parse().ok()?;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss_kb = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
+    let field = |name: &str| -> u64 {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
     Some(ProcSample {
         at,
         cpu_ticks: utime + stime,
-        rss_kb,
+        rss_kb: field("VmRSS:"),
+        threads: u32::try_from(field("Threads:")).unwrap_or(u32::MAX),
     })
+}
+
+/// Open file descriptors of a process (sockets included), from `/proc/PID/fd`.
+pub fn open_fds(pid: u32) -> Option<usize> {
+    Some(std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count())
 }
 
 /// Clock ticks per second for `/proc/PID/stat` times.

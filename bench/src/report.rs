@@ -280,6 +280,10 @@ pub struct Results {
     pub targets: Vec<Target>,
     /// Parts that failed (the rest still ran).
     pub errors: Vec<String>,
+    /// The robots scale measurement (`bench --robots`), kept from the file this run replaces:
+    /// it is measured on its own ([`crate::robots`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robots: Option<serde_json::Value>,
 }
 
 impl Results {
@@ -621,11 +625,17 @@ pub fn markdown(r: &Results) -> String {
 /// Replace the section between [`BEGIN`] and [`END`] of `path` (append it, or create the file,
 /// if there is none).
 pub fn write_readme_section(path: &Path, body: &str) -> anyhow::Result<()> {
-    let section = format!("{BEGIN}\n{body}{END}\n");
+    write_section(path, BEGIN, END, body)
+}
+
+/// Replace the section between the lines `begin` and `end` of `path` (append it, or create the
+/// file, if there is none); the rest of the file is kept as it is.
+pub fn write_section(path: &Path, begin: &str, end: &str, body: &str) -> anyhow::Result<()> {
+    let section = format!("{begin}\n{body}{end}\n");
     let old = std::fs::read_to_string(path).unwrap_or_default();
-    let new = match (old.find(BEGIN), old.find(END)) {
+    let new = match (old.find(begin), old.find(end)) {
         (Some(b), Some(e)) if e > b => {
-            let after = &old[e + END.len()..];
+            let after = &old[e + end.len()..];
             format!(
                 "{}{section}{}",
                 &old[..b],
