@@ -41,7 +41,7 @@ use crate::dds::Env;
 use crate::diag::{DiagListener, DiagSample};
 use crate::logs::{self, Source};
 use crate::procs::{self, check_interrupted, sample_proc, sleep_checked, Child, ProcSample, Sched};
-pub use report::{KindUsage, RobotResult, RobotsResults, RobotsRun, BEGIN, END};
+pub use report::{KindUsage, RobotResult, RobotsResults, RobotsRun, UdpPhase, BEGIN, END};
 
 /// The robot counts of `--only robots` without `--robots`.
 pub const DEFAULT_COUNTS: [u32; 6] = [1, 2, 4, 8, 16, 32];
@@ -148,9 +148,16 @@ fn day_diff(a: f64, b: f64) -> f64 {
     }
 }
 
-/// The host's UDP datagrams received and sent (`/proc/net/snmp`; the network namespace's, so
-/// every process on the host counts, not only this run's).
-fn host_udp() -> Option<(u64, u64)> {
+/// The host's UDP counters (`/proc/net/snmp`; the network namespace's, so every process on
+/// the host counts, not only this run's): datagrams received + sent, and datagrams dropped
+/// because a socket's receive buffer was full.
+#[derive(Debug, Clone, Copy)]
+struct HostUdp {
+    datagrams: u64,
+    rcvbuf_errors: u64,
+}
+
+fn host_udp() -> Option<HostUdp> {
     let s = std::fs::read_to_string("/proc/net/snmp").ok()?;
     let mut udp = s.lines().filter(|l| l.starts_with("Udp:"));
     let (head, vals) = (udp.next()?, udp.next()?);
@@ -158,7 +165,21 @@ fn host_udp() -> Option<(u64, u64)> {
         let i = head.split_whitespace().position(|h| h == name)?;
         vals.split_whitespace().nth(i)?.parse().ok()
     };
-    Some((col("InDatagrams")?, col("OutDatagrams")?))
+    Some(HostUdp {
+        datagrams: col("InDatagrams")? + col("OutDatagrams")?,
+        rcvbuf_errors: col("RcvbufErrors")?,
+    })
+}
+
+/// The host's UDP traffic between two readings `dt_s` apart.
+fn udp_phase(a: Option<HostUdp>, b: Option<HostUdp>, dt_s: f64) -> Option<UdpPhase> {
+    let (a, b) = (a?, b?);
+    let datagrams = b.datagrams.saturating_sub(a.datagrams);
+    Some(UdpPhase {
+        datagrams,
+        per_s: (datagrams as f64 / dt_s.max(1e-3)).round(),
+        rcvbuf_drops: b.rcvbuf_errors.saturating_sub(a.rcvbuf_errors),
+    })
 }
 
 fn spawn_robot(env: &Env, domain: u16, dir: &Path, k: u32, sched: Sched) -> anyhow::Result<Robot> {
@@ -346,10 +367,6 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
     }
     drop(fleet);
 
-    let rate = |a: Option<(u64, u64)>, b: Option<(u64, u64)>, dt: f64| {
-        a.zip(b)
-            .map(|(a, b)| ((b.0.saturating_sub(a.0) + b.1.saturating_sub(a.1)) as f64 / dt).round())
-    };
     let window_len = window_end.duration_since(window_from).as_secs_f64();
     let mut run = RobotsRun {
         n,
@@ -375,8 +392,8 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
         latency_us: crate::stats::latency(&mut latencies),
         sim: KindUsage::of(&samples.sim, &samples.sim_fds, window_from),
         controller: KindUsage::of(&samples.controller, &samples.controller_fds, window_from),
-        host_udp_datagrams_per_s_discovery: rate(udp0, udp1, discovery_wait_s.max(1e-3)),
-        host_udp_datagrams_per_s_window: rate(udp2, udp3, window_len.max(1e-3)),
+        host_udp_discovery: udp_phase(udp0, udp1, discovery_wait_s),
+        host_udp_window: udp_phase(udp2, udp3, window_len),
         robots: per_robot,
         logs: dir.display().to_string(),
         error: None,
@@ -559,7 +576,8 @@ mod tests {
 
     #[test]
     fn the_host_udp_counters_are_read() {
-        let (rx, tx) = host_udp().expect("/proc/net/snmp has a Udp line");
-        assert!(rx > 0 || tx > 0);
+        let a = host_udp().expect("/proc/net/snmp has a Udp line");
+        let p = udp_phase(Some(a), host_udp(), 1.0).unwrap();
+        assert!(p.per_s >= 0.0 && p.datagrams == p.per_s as u64);
     }
 }

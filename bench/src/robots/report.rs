@@ -44,6 +44,18 @@ pub struct RobotResult {
     pub total_ticks: u64,
 }
 
+/// The host's UDP traffic over one phase of a run (every process of the host's network
+/// namespace counts, not only this run's: on a quiet host it is the run's).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct UdpPhase {
+    /// Datagrams received + sent.
+    pub datagrams: u64,
+    /// … per second.
+    pub per_s: f64,
+    /// Datagrams dropped because a socket's receive buffer was full (`RcvbufErrors`).
+    pub rcvbuf_drops: u64,
+}
+
 /// CPU, memory, threads and fds of the processes of one kind (sims or controllers).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct KindUsage {
@@ -132,10 +144,10 @@ pub struct RobotsRun {
     pub sim: KindUsage,
     /// The controllers (active and standby alike).
     pub controller: KindUsage,
-    /// UDP datagrams in + out per second on the whole host while the loops closed.
-    pub host_udp_datagrams_per_s_discovery: Option<f64>,
+    /// The host's UDP traffic from the first spawn until every loop closed (or the timeout).
+    pub host_udp_discovery: Option<UdpPhase>,
     /// … and over the window.
-    pub host_udp_datagrams_per_s_window: Option<f64>,
+    pub host_udp_window: Option<UdpPhase>,
     /// Each robot.
     pub robots: Vec<RobotResult>,
     /// Child logs and latency CSVs.
@@ -164,8 +176,8 @@ impl RobotsRun {
             latency_us: crate::stats::latency(&mut Vec::new()),
             sim: KindUsage::default(),
             controller: KindUsage::default(),
-            host_udp_datagrams_per_s_discovery: None,
-            host_udp_datagrams_per_s_window: None,
+            host_udp_discovery: None,
+            host_udp_window: None,
             robots: Vec::new(),
             logs: String::new(),
             error: Some(error),
@@ -310,7 +322,7 @@ pub fn markdown(r: &RobotsResults) -> String {
     );
     let _ = writeln!(
         s,
-        "| robots | held | loops closed after | stale (worst robot) | overruns (worst) | latency p50 / p99 / max µs | sim CPU mean / max | controller CPU mean / max | all CPU | RSS max sim / ctl | threads sim / ctl | fds sim / ctl | host UDP /s discovery / window | window |"
+        "| robots | held | loops closed after | stale (worst robot) | overruns (worst) | latency p50 / p99 / max µs | sim CPU mean / max | controller CPU mean / max | all CPU | RSS max sim / ctl | threads sim / ctl | fds sim / ctl | host UDP datagrams (drops): discovery, per s in the window | window |"
     );
     let _ = writeln!(
         s,
@@ -326,10 +338,21 @@ pub fn markdown(r: &RobotsResults) -> String {
             );
             continue;
         }
-        let udp = |v: Option<f64>| v.map_or_else(|| "—".to_owned(), |x| format!("{x:.0}"));
+        let udp = |v: Option<UdpPhase>, total: bool| {
+            v.map_or_else(
+                || "—".to_owned(),
+                |p| {
+                    format!(
+                        "{:.0} ({})",
+                        if total { p.datagrams as f64 } else { p.per_s },
+                        p.rcvbuf_drops
+                    )
+                },
+            )
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {}{} | {} ({}) | {} ({}) | {:.0} / {:.0} / {:.0} | {:.1}% / {:.1}% | {:.1}% / {:.1}% | {:.0}% | {:.1} / {:.1} MB | {} / {} | {} / {} | {} / {} | {:.1} s |",
+            "| {} | {} | {}{} | {} ({}) | {} ({}) | {:.0} / {:.0} / {:.0} | {:.1}% / {:.1}% | {:.1}% / {:.1}% | {:.0}% | {:.1} / {:.1} MB | {} / {} | {} / {} | {}, {} | {:.1} s |",
             run.n,
             if run.held { "yes" } else { "**no**" },
             opt_s(run.discovery_s),
@@ -356,8 +379,8 @@ pub fn markdown(r: &RobotsResults) -> String {
             run.controller.threads_max,
             run.sim.fds_max,
             run.controller.fds_max,
-            udp(run.host_udp_datagrams_per_s_discovery),
-            udp(run.host_udp_datagrams_per_s_window),
+            udp(run.host_udp_discovery, true),
+            udp(run.host_udp_window, false),
             run.window_s,
         );
     }
