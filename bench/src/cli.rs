@@ -56,6 +56,9 @@ pub struct Cli {
     /// With `--robots`: measure every N of the list, also after one did not hold.
     #[arg(long)]
     pub robots_all: bool,
+    /// With `--robots`: seconds between two robots' starts (default 0: all at once).
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    pub robots_stagger_s: f64,
     /// Override the measured length of every real-time segment, s.
     #[arg(long)]
     pub segment_s: Option<f64>,

@@ -275,7 +275,8 @@ struct Samples {
 
 /// Measure N robots (see the module docs). An error is a failure to run at all (a child that
 /// dies, Ctrl-C); robots that do not close their loop in time are a result that did not hold.
-pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> {
+/// `stagger_s` apart: the robots' starts (0: all at once, as `launch.sh --robots` starts them).
+pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Result<RobotsRun> {
     let (domain, dir) = env.next(&format!("robots-{n}"));
     let domain = 1 + (domain - 1) % MAX_DOMAIN;
     let diag = DiagListener::start(domain)?;
@@ -287,13 +288,16 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
     };
     for k in 1..=n {
         check_interrupted()?;
+        if k > 1 && stagger_s > 0.0 {
+            sleep_checked(Duration::from_secs_f64(stagger_s))?;
+        }
         fleet
             .robots
             .push(spawn_robot(env, domain, &dir, k, env.sched)?);
     }
 
     // 1. Every loop closed, as the sims' diagnostics say.
-    let timeout = discovery_timeout(n);
+    let timeout = discovery_timeout(n) + Duration::from_secs_f64(stagger_s * f64::from(n));
     let closed_by_diag = |samples: &[DiagSample], r: &Robot| {
         samples.iter().any(|s| s.sim == r.sim_name && s.applied > 0)
     };
@@ -315,6 +319,12 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
     }
     let discovery_wait_s = t0_instant.elapsed().as_secs_f64();
     let udp1 = host_udp();
+    // CPU of every process from its start to here: what discovery cost.
+    let discovery_cpu_ticks: u64 = fleet
+        .children()
+        .filter_map(|c| sample_proc(c.pid()))
+        .map(|p| p.cpu_ticks)
+        .sum();
 
     // 2. The window (also when some loops never closed: their numbers say how it went).
     sleep_checked(Duration::from_secs_f64(SETTLE_S))?;
@@ -372,9 +382,10 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
         n,
         processes: 3 * n,
         domain,
-        // The shortest robot's window.
+        // The shortest window of a robot whose loop closed.
         window_s: (per_robot
             .iter()
+            .filter(|r| r.closed)
             .map(|r| r.ticks as f64 / RATE_HZ)
             .fold(window_len, f64::min)
             * 10.0)
@@ -384,6 +395,12 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64) -> anyhow::Result<RobotsRun> 
         discovery_s: None,
         closed_after_s: None,
         discovery_wait_s: (discovery_wait_s * 100.0).round() / 100.0,
+        discovery_cpu_pct: (discovery_cpu_ticks as f64
+            / procs::clk_tck()
+            / discovery_wait_s.max(1e-3)
+            * 100.0)
+            .round(),
+        stagger_s,
         unclosed,
         stale: per_robot.iter().map(|r| r.stale).sum(),
         overruns: per_robot.iter().map(|r| r.overruns).sum(),
@@ -503,6 +520,10 @@ pub fn run(cli: &Cli, counts: &[u32]) -> anyhow::Result<()> {
     } else {
         WINDOW_FULL_S
     });
+    let stagger_s = cli.robots_stagger_s;
+    if !(stagger_s.is_finite() && (0.0..=10.0).contains(&stagger_s)) {
+        anyhow::bail!("--robots-stagger-s must be 0..=10 s, got {stagger_s}");
+    }
     let machine = crate::report::Machine::read();
     eprintln!(
         "bench: robots {counts:?} at {RATE_HZ} Hz, {window_s} s windows, on {} × {} (load {:.2}); logs in {}",
@@ -512,9 +533,10 @@ pub fn run(cli: &Cli, counts: &[u32]) -> anyhow::Result<()> {
         log_dir.display()
     );
     let mut results = RobotsResults::new(cli.quick, window_s, counts, machine);
+    results.stagger_s = stagger_s;
     for &n in counts {
         eprintln!("bench: robots: {n} robot(s), {} processes …", 3 * n);
-        let run = match run_n(&mut env, n, window_s) {
+        let run = match run_n(&mut env, n, window_s, stagger_s) {
             Ok(r) => r,
             Err(e) => {
                 check_interrupted()?;

@@ -128,6 +128,11 @@ pub struct RobotsRun {
     pub closed_after_s: Option<f64>,
     /// How long the bench waited for every sim's diagnostics to report its loop closed, s.
     pub discovery_wait_s: f64,
+    /// CPU of all the run's processes from their start to the end of that wait, % of one core
+    /// (the host has `machine.nproc` × 100).
+    pub discovery_cpu_pct: f64,
+    /// Seconds between two robots' starts (0: all at once).
+    pub stagger_s: f64,
     /// Robots whose loop the diagnostics never showed closed within the timeout.
     pub unclosed: Vec<String>,
     /// Stale ticks of all robots in the window.
@@ -168,6 +173,8 @@ impl RobotsRun {
             discovery_s: None,
             closed_after_s: None,
             discovery_wait_s: 0.0,
+            discovery_cpu_pct: 0.0,
+            stagger_s: 0.0,
             unclosed: Vec::new(),
             stale: 0,
             overruns: 0,
@@ -222,6 +229,8 @@ pub struct RobotsResults {
     pub window_s: f64,
     /// The counts asked for, in order.
     pub asked: Vec<u32>,
+    /// Seconds between two robots' starts (0: all at once).
+    pub stagger_s: f64,
     /// What each robot runs.
     pub robot: String,
     /// The largest N that held (None: not even the first).
@@ -243,6 +252,7 @@ impl RobotsResults {
             rate_hz: super::RATE_HZ,
             window_s,
             asked: asked.to_vec(),
+            stagger_s: 0.0,
             robot: format!(
                 "sim_node --mode realtime --rate-hz {} --active {} + controller_node --law {} (active) + --law {} (standby), in /robotK",
                 super::RATE_HZ,
@@ -307,9 +317,14 @@ pub fn markdown(r: &RobotsResults) -> String {
     let m = &r.machine;
     let _ = writeln!(
         s,
-        "Run: `bench --robots {}`{} ({}), {:.0} s. Machine: {} × {}, Linux {}, load average {:.2} at start, {:.2} at end. Each robot: {}, {} Hz.\n",
+        "Run: `bench --robots {}`{}{} ({}), {:.0} s. Machine: {} × {}, Linux {}, load average {:.2} at start, {:.2} at end. Each robot: {}, {} Hz.\n",
         r.asked.iter().map(u32::to_string).collect::<Vec<_>>().join(","),
         if r.quick { " --quick" } else { "" },
+        if r.stagger_s > 0.0 {
+            format!(" --robots-stagger-s {}", r.stagger_s)
+        } else {
+            String::new()
+        },
         if r.quick { "quick: short windows, indicative only" } else { "full" },
         r.elapsed_s,
         m.nproc,
@@ -322,7 +337,7 @@ pub fn markdown(r: &RobotsResults) -> String {
     );
     let _ = writeln!(
         s,
-        "| robots | held | loops closed after | stale (worst robot) | overruns (worst) | latency p50 / p99 / max µs | sim CPU mean / max | controller CPU mean / max | all CPU | RSS max sim / ctl | threads sim / ctl | fds sim / ctl | host UDP datagrams (drops): discovery, per s in the window | window |"
+        "| robots | held | loops closed after (CPU meanwhile) | stale (worst robot) | overruns (worst) | latency p50 / p99 / max µs | sim CPU mean / max | controller CPU mean / max | all CPU | RSS max sim / ctl | threads sim / ctl | fds sim / ctl | host UDP datagrams (drops): discovery, per s in the window | window |"
     );
     let _ = writeln!(
         s,
@@ -352,7 +367,7 @@ pub fn markdown(r: &RobotsResults) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {}{} | {} ({}) | {} ({}) | {:.0} / {:.0} / {:.0} | {:.1}% / {:.1}% | {:.1}% / {:.1}% | {:.0}% | {:.1} / {:.1} MB | {} / {} | {} / {} | {}, {} | {:.1} s |",
+            "| {} | {} | {}{} ({:.0}%) | {} ({}) | {} ({}) | {:.0} / {:.0} / {:.0} | {:.1}% / {:.1}% | {:.1}% / {:.1}% | {:.0}% | {:.1} / {:.1} MB | {} / {} | {} / {} | {}, {} | {:.1} s |",
             run.n,
             if run.held { "yes" } else { "**no**" },
             opt_s(run.discovery_s),
@@ -361,6 +376,7 @@ pub fn markdown(r: &RobotsResults) -> String {
             } else {
                 format!(" ({} never)", run.unclosed.len())
             },
+            run.discovery_cpu_pct,
             run.stale,
             run.worst_stale,
             run.overruns,
