@@ -311,13 +311,21 @@ pub fn line(r: &RobotsRun) -> String {
     )
 }
 
+fn robots(n: u32) -> &'static str {
+    if n == 1 {
+        "robot"
+    } else {
+        "robots"
+    }
+}
+
 /// The README section.
 pub fn markdown(r: &RobotsResults) -> String {
     let mut s = String::new();
     let m = &r.machine;
     let _ = writeln!(
         s,
-        "Run: `bench --robots {}`{}{} ({}), {:.0} s. Machine: {} × {}, Linux {}, load average {:.2} at start, {:.2} at end. Each robot: {}, {} Hz.\n",
+        "Run: `bench --robots {}{}{}` ({}), {:.0} s. Machine: {} × {}, Linux {}, load average {:.2} at start, {:.2} at end. Each robot: {}, {} Hz.\n",
         r.asked.iter().map(u32::to_string).collect::<Vec<_>>().join(","),
         if r.quick { " --quick" } else { "" },
         if r.stagger_s > 0.0 {
@@ -405,9 +413,9 @@ pub fn markdown(r: &RobotsResults) -> String {
         s,
         "Held (0 stale, 0 overruns, every loop closed): **{}**{}.\n",
         r.held_up_to
-            .map_or_else(|| "none".to_owned(), |n| format!("up to {n} robots")),
+            .map_or_else(|| "none".to_owned(), |n| format!("up to {n} {}", robots(n))),
         r.first_failure
-            .map_or_else(String::new, |n| format!("; {n} robots did not hold")),
+            .map_or_else(String::new, |n| format!("; {n} {} did not hold", robots(n))),
     );
     s
 }
@@ -506,7 +514,8 @@ mod tests {
         assert_eq!((r.held_up_to, r.first_failure), (Some(1), Some(2)));
         let md = markdown(&r);
         assert!(md.contains("| robots | held |"), "{md}");
-        assert!(md.contains("up to 1 robots"), "{md}");
+        assert!(md.contains("**up to 1 robot**;"), "{md}");
+        assert!(md.contains("2 robots did not hold"), "{md}");
         assert_eq!(md.matches("\n| 1 | yes |").count(), 1, "{md}");
         assert_eq!(md.matches("\n| 2 | **no** |").count(), 1, "{md}");
     }
