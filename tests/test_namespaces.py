@@ -235,3 +235,30 @@ def test_record_in_a_namespace_records_that_robots_topics(stack, tmp_path):
     assert int(counts["/robot1/joint_states"]) > 30 and int(counts["/robot1/joint_command"]) > 30, line
     metadata = (tmp_path / "bag" / "metadata.yaml").read_text()
     assert "/robot2/" not in metadata
+
+
+def test_record_knows_a_robots_topics_by_their_full_names(stack, tmp_path):
+    # The sim announces its active controller once, transient local, before record starts: only
+    # a reader with the stack's QoS for `/robot2/active_controller` gets that sample.
+    start_robot(stack, "/robot2")
+    time.sleep(3.0)
+    p = stack.run(
+        "record",
+        "record",
+        "-o",
+        str(tmp_path / "bag"),
+        "--max-duration",
+        "3",
+        "/robot2/joint_states",
+        "/robot2/active_controller",
+        timeout=30.0,
+    )
+    r = p.completed()
+    assert r.returncode == 0, r.stderr
+    assert "waiting for these topics" not in r.stderr, r.stderr
+    line = next(l for l in r.stdout.splitlines() if l.startswith("RECORDED"))
+    counts = dict(kv.split("=") for kv in line.split("(", 1)[1].rstrip(")").split(", "))
+    assert int(counts["/robot2/active_controller"]) >= 1, line
+    assert int(counts["/robot2/joint_states"]) > 30, line
+    metadata = (tmp_path / "bag" / "metadata.yaml").read_text()
+    assert "sensor_msgs/msg/JointState" in metadata and "std_msgs/msg/String" in metadata

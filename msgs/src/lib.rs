@@ -70,6 +70,19 @@ pub mod topics {
         ALL.iter().find(|(t, _)| *t == topic).map(|(_, ty)| *ty)
     }
 
+    /// The stack topic (its root-namespace name, one of [`ALL`]) that a resolved topic name is
+    /// in some namespace: `/robot2/active_controller` is [`ACTIVE_CONTROLLER`], and so is
+    /// `active_controller`. Robot topics are recognised under any namespace, global ones only
+    /// as themselves (`/clock`, `/diagnostics`) or under a namespace they were remapped into
+    /// (`/robot1/clock`, as `launch.sh` gives each robot's sim its own clock). Type and QoS of
+    /// such a topic are the stack's.
+    pub fn stack_topic_of(name: &str) -> Option<&'static str> {
+        let base = name.rsplit('/').next().unwrap_or(name);
+        ALL.iter()
+            .map(|(t, _)| *t)
+            .find(|t| t.trim_start_matches('/') == base)
+    }
+
     /// Parse a topic string (such as the constants above) into a ros2-client [`Name`](ros2_client::Name).
     pub fn name(topic: &str) -> Result<ros2_client::Name, ros2_client::names::NameError> {
         ros2_client::Name::parse(topic)
@@ -175,6 +188,18 @@ pub mod topics {
             assert_eq!(r.clock, "/clock");
             let r = Resolved::new(&node("--ros-args -r __ns:=/r2 -r /clock:=clock")).unwrap();
             assert_eq!(r.clock, "/r2/clock");
+        }
+
+        #[test]
+        fn a_stack_topic_is_recognised_under_any_namespace() {
+            for (t, _) in ALL {
+                assert_eq!(stack_topic_of(t), Some(t));
+                assert_eq!(stack_topic_of(t.trim_start_matches('/')), Some(t));
+                assert_eq!(stack_topic_of(&format!("/fleet/robot1{t}")), Some(t));
+            }
+            assert_eq!(stack_topic_of("/robot1/joint_states_raw"), None);
+            assert_eq!(stack_topic_of("/joint_states/extra"), None);
+            assert_eq!(stack_topic_of("/chatter"), None);
         }
     }
 }

@@ -190,19 +190,16 @@ fn main() {
 }
 
 /// The name to subscribe for `topic` (resolved and remapped, relative names under the
-/// namespace as rcl does) and the stack topic it is, if it is one (`joint_states` or
-/// `/joint_states`): the root-namespace name whose type and QoS it has.
+/// namespace as rcl does) and the stack topic it is, if it is one, under whatever namespace
+/// ([`msgs::topics::stack_topic_of`]): the root-namespace name whose type and QoS it has.
 fn resolve_topic(
     node: &msgs::ros_args::NodeArgs,
     topic: &str,
 ) -> Result<(String, Option<&'static str>)> {
-    let stack = msgs::topics::ALL
-        .iter()
-        .map(|(t, _)| *t)
-        .find(|t| *t == topic || t.trim_start_matches('/') == topic);
     let resolved = node
         .topic(topic)
         .map_err(|e| anyhow::anyhow!("bad topic name {topic:?}: {e}"))?;
+    let stack = msgs::topics::stack_topic_of(&resolved);
     Ok((resolved, stack))
 }
 
