@@ -36,6 +36,20 @@ pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, CdrError> {
     Ok(out)
 }
 
+/// Serialize `value` to header + little-endian CDR body into `out`, replacing its contents.
+/// Reuses `out`'s buffer: once it has held one sample, a sample of the same size allocates
+/// nothing (the encoding itself never allocates).
+pub fn encode_into<T: Serialize>(value: &T, out: &mut Vec<u8>) -> Result<(), CdrError> {
+    out.clear();
+    out.extend_from_slice(&CDR_LE_HEADER);
+    rustdds::serialization::to_writer_with_rep_id(
+        &mut *out,
+        value,
+        RepresentationIdentifier::CDR_LE,
+    )
+    .map_err(|e| CdrError::Encode(e.to_string()))
+}
+
 /// The representation identifier of a header-prefixed payload, if it is plain CDR.
 pub fn representation(bytes: &[u8]) -> Option<RepresentationIdentifier> {
     let id = RepresentationIdentifier::from_bytes(bytes.get(..2)?).ok()?;
@@ -157,6 +171,16 @@ mod tests {
             0, 0, 0, 0, // effort len
         ];
         assert_eq!(encode(&js).unwrap(), expected);
+    }
+
+    #[test]
+    fn encode_into_writes_what_encode_writes() {
+        let js = JointState::single(hdr(3, 4, "sim"), "ankle", 0.5, -1.0, 2.0);
+        let mut buf = vec![9; 3];
+        encode_into(&js, &mut buf).unwrap();
+        assert_eq!(buf, encode(&js).unwrap());
+        encode_into(&StringMsg::new("x"), &mut buf).unwrap();
+        assert_eq!(buf, encode(&StringMsg::new("x")).unwrap());
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //!   schema exactly as `ros2 bag record` writes it.
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
-//!   conversion ([`time`]), CDR helpers ([`cdr`]), the ROS 2 params-file reader ([`params`]),
+//!   conversion ([`time`]), CDR helpers ([`cdr`]), a message published every tick without being
+//!   rebuilt ([`Reused`]), the ROS 2 params-file reader ([`params`]),
 //!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
 //!   ([`scenario`]) and design-model choice ([`design_model`]), the `/diagnostics` key
 //!   names ([`diagnostics`]), the nodes' log setup ([`logging`]), flag parsing ([`cli`]) and the
@@ -30,6 +31,7 @@ pub mod logging;
 pub mod param_table;
 pub mod params;
 pub mod qos;
+pub mod reused;
 pub mod ros_args;
 pub mod scenario;
 pub mod time;
@@ -38,6 +40,7 @@ pub mod types;
 pub use context::{
     domain_id_from_env, ros_context, ros_context_for_domain, ContextError, MAX_SAMPLE_BYTES,
 };
+pub use reused::Reused;
 pub use types::*;
 
 /// Topic names of the stack (their names in the root namespace) and how a node resolves them.
