@@ -8,12 +8,16 @@
 //! `<controller>@<instance>` (`@` cannot occur in a ROS name). The sim's
 //! instance is the `header.frame_id` of its `/joint_states`.
 
+mod command;
 mod decode;
+mod state;
 
-pub use decode::{DecodeLimits, JointStateSeed, Overflow, OverflowCell, WrenchStampedSeed};
+pub use command::{Command, CommandFields, CommandSeed, FRAME_ID_CAPACITY};
+pub use decode::{DecodeLimits, Overflow, OverflowCell, WrenchStampedSeed};
+pub use state::{state_message, state_stamp, update_state};
 
-use control::{match_names, Joints, JointsCommand, NameMismatch};
-use msgs::{JointState, WrenchStamped};
+use control::{Joints, JointsCommand, NameMismatch};
+use msgs::WrenchStamped;
 
 use crate::stats::Reject;
 
@@ -29,6 +33,9 @@ pub const DECODE_LIMITS: DecodeLimits = DecodeLimits {
     max_elements: 64,
     max_string_bytes: 256,
 };
+
+// A command's frame_id is held in place ([`Command`]), so the bound is its capacity at most.
+const _: () = assert!(DECODE_LIMITS.max_string_bytes <= FRAME_ID_CAPACITY);
 
 /// Separates the controller name from the sim instance in a command's frame_id.
 pub const INSTANCE_SEPARATOR: char = '@';
@@ -91,13 +98,15 @@ fn finite_in(v: f64, max: f64) -> Result<f64, Reject> {
 /// or `velocity = [v…]`, `effort = [max τ ≥ 0 …]` (motor); answering
 /// `origin`'s state: naming its instance, or naming none while `origin`
 /// knows of no other sim. The values are matched to the joints by name.
-pub fn validate_command<'a>(
-    msg: &'a JointState,
+/// The same rules for a whole [`msgs::JointState`] and for a [`Command`]
+/// decoded in place (validated against the joints it was decoded for).
+pub fn validate_command<'a, C: CommandFields + ?Sized>(
+    msg: &'a C,
     joints: &[&str],
     limits: Limits,
     origin: Origin<'_>,
 ) -> Result<ValidCommand<'a>, Reject> {
-    let (source, instance) = split_source(&msg.header.frame_id);
+    let (source, instance) = split_source(msg.frame_id());
     if source.is_empty() {
         return Err(Reject::NoSource);
     }
@@ -109,15 +118,16 @@ pub fn validate_command<'a>(
         None if origin.other_sims => return Err(Reject::AmbiguousSource),
         _ => {}
     }
-    if !msg.header.stamp.is_valid() {
+    let stamp = msg.stamp();
+    if !stamp.is_valid() {
         return Err(Reject::WrongStamp);
     }
     let n = joints.len();
-    if !msg.position.is_empty() {
+    if msg.position_len() != 0 {
         return Err(Reject::BadLength);
     }
     // slot[k]: the sim's index of the message's k-th name.
-    let slot = match_names(&msg.name, joints).map_err(|e| match e {
+    let slot = msg.slots(joints).map_err(|e| match e {
         NameMismatch::Count { .. } => Reject::BadLength,
         NameMismatch::Unknown { .. } => Reject::WrongJoint,
     })?;
@@ -132,19 +142,20 @@ pub fn validate_command<'a>(
         }
         Ok(out)
     };
-    let actuation = match (msg.velocity.len(), msg.effort.len()) {
+    let ((v, velocity), (e, effort)) = (msg.velocity(), msg.effort());
+    let actuation = match (v, e) {
         (0, e) if e == n => JointsCommand::Torque {
-            torque_nm: ordered(&msg.effort, limits.max_torque_nm, false)?,
+            torque_nm: ordered(effort, limits.max_torque_nm, false)?,
         },
         (v, e) if v == n && e == n => JointsCommand::Motor {
-            velocity_rad_s: ordered(&msg.velocity, limits.max_velocity_rad_s, false)?,
-            max_torque_nm: ordered(&msg.effort, limits.max_torque_nm, true)?,
+            velocity_rad_s: ordered(velocity, limits.max_velocity_rad_s, false)?,
+            max_torque_nm: ordered(effort, limits.max_torque_nm, true)?,
         },
         _ => return Err(Reject::BadLength),
     };
     Ok(ValidCommand {
         source,
-        stamp_ns: msg.header.stamp.to_nanos(),
+        stamp_ns: stamp.to_nanos(),
         actuation,
     })
 }
@@ -206,7 +217,7 @@ pub fn validate_impulse(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msgs::{Header, Time, Vector3, Wrench};
+    use msgs::{Header, JointState, Time, Vector3, Wrench};
 
     const LIM: Limits = Limits {
         max_torque_nm: 100.0,
@@ -218,6 +229,36 @@ mod tests {
         instance: "sim#0123abcd",
         other_sims: false,
     };
+
+    /// Validate `m` as a whole message and as the node decodes it off the
+    /// wire ([`CommandSeed`]); both must agree.
+    fn check<'a>(
+        m: &'a JointState,
+        joints: &'static [&'static str],
+        limits: Limits,
+        origin: Origin<'_>,
+    ) -> Result<ValidCommand<'a>, Reject> {
+        use ros2_client::dds::rustdds::serialization as ser;
+        let whole = validate_command(m, joints, limits, origin);
+        let bytes = msgs::cdr::encode(m).unwrap();
+        let seed = CommandSeed {
+            limits: DECODE_LIMITS,
+            joints,
+            overflow: OverflowCell::default(),
+        };
+        let (decoded, _) = ser::deserialize_from_cdr_with_decoder_and_rep_id(
+            &bytes[4..],
+            ser::RepresentationIdentifier::CDR_LE,
+            seed,
+        )
+        .unwrap();
+        assert_eq!(
+            validate_command(&decoded, joints, limits, origin),
+            whole,
+            "{m:?} decoded in place as {decoded:?}"
+        );
+        whole
+    }
 
     fn cmd(frame: &str, name: &[&str], vel: &[f64], eff: &[f64]) -> JointState {
         JointState {
@@ -232,7 +273,7 @@ mod tests {
     #[test]
     fn accepts_torque_and_motor_commands() {
         let m = cmd("lqr", &["ankle"], &[], &[2.5]);
-        let c = validate_command(&m, &["ankle"], LIM, ALONE).unwrap();
+        let c = check(&m, &["ankle"], LIM, ALONE).unwrap();
         assert_eq!(c.source, "lqr");
         assert_eq!(c.stamp_ns, 1_000_000_005);
         assert_eq!(
@@ -243,9 +284,7 @@ mod tests {
         );
         let m = cmd("servo", &["ankle"], &[0.3], &[10.0]);
         assert_eq!(
-            validate_command(&m, &["ankle"], LIM, ALONE)
-                .unwrap()
-                .actuation,
+            check(&m, &["ankle"], LIM, ALONE).unwrap().actuation,
             JointsCommand::Motor {
                 velocity_rad_s: Joints::one(0.3),
                 max_torque_nm: Joints::one(10.0)
@@ -280,24 +319,14 @@ mod tests {
             (cmd("c", &["ankle"], &[1.0], &[-1.0]), Reject::OutOfRange),
         ];
         for (m, want) in cases {
-            assert_eq!(
-                validate_command(&m, &["ankle"], LIM, ALONE),
-                Err(want),
-                "{m:?}"
-            );
+            assert_eq!(check(&m, &["ankle"], LIM, ALONE), Err(want), "{m:?}");
         }
         let mut m = cmd("c", &["ankle"], &[], &[1.0]);
         m.position = vec![0.0];
-        assert_eq!(
-            validate_command(&m, &["ankle"], LIM, ALONE),
-            Err(Reject::BadLength)
-        );
+        assert_eq!(check(&m, &["ankle"], LIM, ALONE), Err(Reject::BadLength));
         m.position.clear();
         m.header.stamp.nanosec = 2_000_000_000;
-        assert_eq!(
-            validate_command(&m, &["ankle"], LIM, ALONE),
-            Err(Reject::WrongStamp)
-        );
+        assert_eq!(check(&m, &["ankle"], LIM, ALONE), Err(Reject::WrongStamp));
     }
 
     #[test]
@@ -308,31 +337,20 @@ mod tests {
         };
         let m = cmd("lqr@sim#0123abcd", &["ankle"], &[], &[2.5]);
         for origin in [ALONE, shared] {
-            assert_eq!(
-                validate_command(&m, &["ankle"], LIM, origin)
-                    .unwrap()
-                    .source,
-                "lqr"
-            );
+            assert_eq!(check(&m, &["ankle"], LIM, origin).unwrap().source, "lqr");
         }
         let m = cmd("lqr@sim#ffffffff", &["ankle"], &[], &[2.5]);
         for origin in [ALONE, shared] {
-            assert_eq!(
-                validate_command(&m, &["ankle"], LIM, origin),
-                Err(Reject::OtherSim)
-            );
+            assert_eq!(check(&m, &["ankle"], LIM, origin), Err(Reject::OtherSim));
         }
         let m = cmd("lqr", &["ankle"], &[], &[2.5]);
-        assert!(validate_command(&m, &["ankle"], LIM, ALONE).is_ok());
+        assert!(check(&m, &["ankle"], LIM, ALONE).is_ok());
         assert_eq!(
-            validate_command(&m, &["ankle"], LIM, shared),
+            check(&m, &["ankle"], LIM, shared),
             Err(Reject::AmbiguousSource)
         );
         let m = cmd("@sim#0123abcd", &["ankle"], &[], &[2.5]);
-        assert_eq!(
-            validate_command(&m, &["ankle"], LIM, ALONE),
-            Err(Reject::NoSource)
-        );
+        assert_eq!(check(&m, &["ankle"], LIM, ALONE), Err(Reject::NoSource));
         assert_eq!(split_source("a@b@c"), ("a", Some("b@c")));
     }
 
@@ -396,19 +414,13 @@ mod tests {
         let want = JointsCommand::Torque {
             torque_nm: Joints::new(&[1.0, -2.0]).unwrap(),
         };
-        assert_eq!(
-            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
-            want
-        );
+        assert_eq!(check(&m, LEG, LIM, ALONE).unwrap().actuation, want);
         // The same command with its names in the other order.
         let m = cmd("lqr", &["hip", "ankle"], &[], &[-2.0, 1.0]);
-        assert_eq!(
-            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
-            want
-        );
+        assert_eq!(check(&m, LEG, LIM, ALONE).unwrap().actuation, want);
         let m = cmd("servo", &["hip", "ankle"], &[0.5, -0.5], &[20.0, 10.0]);
         assert_eq!(
-            validate_command(&m, LEG, LIM, ALONE).unwrap().actuation,
+            check(&m, LEG, LIM, ALONE).unwrap().actuation,
             JointsCommand::Motor {
                 velocity_rad_s: Joints::new(&[-0.5, 0.5]).unwrap(),
                 max_torque_nm: Joints::new(&[10.0, 20.0]).unwrap(),
@@ -448,7 +460,7 @@ mod tests {
             ),
         ];
         for (m, want) in cases {
-            assert_eq!(validate_command(&m, LEG, LIM, ALONE), Err(want), "{m:?}");
+            assert_eq!(check(&m, LEG, LIM, ALONE), Err(want), "{m:?}");
         }
     }
 

@@ -1,24 +1,34 @@
-//! The node's per-tick handling of an arrived command must not allocate once
-//! the sample is decoded: validating it against the contract
-//! ([`sim_node::wire::validate_command`]) and offering it to the supervisor
-//! run on the tick thread at up to kHz rates. A global allocator counts this
-//! thread's allocations around whole rounds of that work.
+//! The sim's tick must not allocate once warm: it runs at up to kHz rates. A
+//! global allocator counts this thread's allocations around whole ticks of
+//! the node's work — the tick sequence ([`TickCore::tick`]), the state
+//! message updated in place ([`wire::update_state`]) and serialized as its
+//! writer serializes it, `/clock`, and every command of the tick decoded in
+//! place ([`wire::CommandSeed`]), validated and offered to the supervisor —
+//! for the ankle (one joint) and the leg (two).
 //!
-//! Decoding the sample and building / encoding the state do allocate (owned
-//! `String`s and `Vec`s of `msgs::JointState`, the encoder's buffer); that part
-//! is counted by [`the_wire_work_of_a_tick_is_counted`] so the number is visible.
+//! What RustDDS itself allocates to write and take a sample (its payload
+//! buffer, history, hand-offs to its event loop) is outside the node's code;
+//! [`what_dds_allocates_per_sample_is_counted`] counts it so the number is
+//! known.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-use msgs::{Header, JointState, Time};
-use sim_loop::{Supervisor, SwitchGate, WatchdogConfig};
-use sim_node::wire::{self, JointStateSeed, Limits, Origin, OverflowCell};
+use control::Joints;
+use msgs::{Clock, Header, JointState, Reused, Time};
+use sim_core::{AnkleConfig, LegConfig, ScenarioConfig, Sim, SimState};
+use sim_loop::{Supervisor, SwitchGate, TickCore, TickIo, Waited, WatchdogConfig};
+use sim_node::wire::{self, Command, CommandSeed, Limits, Origin, OverflowCell};
 
 thread_local! {
     static ALLOCS: Cell<usize> = const { Cell::new(0) };
 }
+
+/// Allocations of every thread (RustDDS's own threads included).
+static ALL_ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
 struct Counting;
 
@@ -27,11 +37,13 @@ struct Counting;
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        ALL_ALLOCS.fetch_add(1, Ordering::Relaxed);
         // SAFETY: the caller's contract, forwarded.
         unsafe { System.alloc(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        ALL_ALLOCS.fetch_add(1, Ordering::Relaxed);
         // SAFETY: the caller's contract, forwarded.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -44,11 +56,14 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-const JOINT: &str = "ankle";
 const INSTANCE: &str = "sim#0123abcd";
 const LIMITS: Limits = Limits {
     max_torque_nm: 100.0,
     max_velocity_rad_s: 50.0,
+};
+const ORIGIN: Origin = Origin {
+    instance: INSTANCE,
+    other_sims: false,
 };
 
 fn allocations<R>(f: impl FnOnce() -> R) -> (R, usize) {
@@ -57,13 +72,17 @@ fn allocations<R>(f: impl FnOnce() -> R) -> (R, usize) {
     (r, ALLOCS.with(Cell::get) - before)
 }
 
-/// Decode header-prefixed CDR bytes with the node's bounded seed.
-fn decode(bytes: &[u8]) -> JointState {
-    use ros2_client::dds::rustdds::serialization as ser;
-    let seed = JointStateSeed {
+fn seed(joints: &'static [&'static str]) -> CommandSeed {
+    CommandSeed {
         limits: wire::DECODE_LIMITS,
+        joints,
         overflow: OverflowCell::default(),
-    };
+    }
+}
+
+/// Decode header-prefixed CDR bytes as the node's subscription does.
+fn decode(seed: CommandSeed, bytes: &[u8]) -> Command {
+    use ros2_client::dds::rustdds::serialization as ser;
     ser::deserialize_from_cdr_with_decoder_and_rep_id(
         &bytes[4..],
         ser::RepresentationIdentifier::CDR_LE,
@@ -73,80 +92,311 @@ fn decode(bytes: &[u8]) -> JointState {
     .expect("a valid command decodes")
 }
 
-fn command(k: u32, name: &str) -> Vec<u8> {
-    let m = JointState::torque_command(
-        Header::new(Time { sec: 1, nanosec: k }, format!("{name}@{INSTANCE}")),
-        JOINT,
-        0.01 * f64::from(k),
-    );
-    msgs::cdr::encode(&m).expect("encodes")
+/// One controller's command message, built once and updated in place per
+/// state, as a sender that does not allocate would.
+struct Sender {
+    msg: JointState,
+    bytes: Vec<u8>,
 }
 
-#[test]
-fn validating_and_offering_a_decoded_command_does_not_allocate() {
-    let gate = SwitchGate::new(30);
-    let mut sup = Supervisor::new(WatchdogConfig::default(), Arc::clone(&gate), "pd");
-    let origin = Origin {
-        instance: INSTANCE,
-        other_sims: false,
-    };
-    // The samples of 300 ticks, the active controller's and a standby's, decoded beforehand.
-    let decoded: Vec<(JointState, JointState)> = (0..300)
-        .map(|k| (decode(&command(k, "pd")), decode(&command(k, "standby"))))
-        .collect();
-    // Warm-up: both sources get their registry entry.
-    for (a, b) in decoded.iter().take(5) {
-        for m in [a, b] {
-            let c = wire::validate_command(m, &[JOINT], LIMITS, origin).expect("valid");
-            sup.offer(c.source, c.stamp_ns, c.actuation);
+impl Sender {
+    fn new(name: &str, joints: &[&str]) -> Self {
+        Self {
+            msg: JointState {
+                header: Header::new(Time::ZERO, format!("{name}@{INSTANCE}")),
+                name: joints.iter().map(|j| (*j).to_owned()).collect(),
+                position: vec![],
+                velocity: vec![],
+                effort: vec![0.0; joints.len()],
+            },
+            bytes: Vec::new(),
         }
     }
-    let (accepted, n) = allocations(|| {
-        let mut accepted = 0;
-        for (a, b) in &decoded[5..] {
-            for m in [a, b] {
-                let c = wire::validate_command(m, &[JOINT], LIMITS, origin).expect("valid");
-                sup.offer(c.source, c.stamp_ns, c.actuation);
-                accepted += 1;
+
+    /// The bytes of a torque command answering the state stamped `stamp`.
+    fn command(&mut self, stamp: Time, torque_nm: &[f64]) -> &[u8] {
+        self.msg.header.stamp = stamp;
+        self.msg.effort.copy_from_slice(torque_nm);
+        msgs::cdr::encode_into(&self.msg, &mut self.bytes).expect("encodes");
+        &self.bytes
+    }
+}
+
+/// The node's wire work around the tick, without the DDS calls: the state
+/// and `/clock` serialized into buffers the way their writers serialize
+/// them, two controllers in hot standby (the standby one silent every third
+/// tick) whose commands go through the node's decode, validation and offer.
+struct WireIo {
+    joints: &'static [&'static str],
+    seed: CommandSeed,
+    state: Reused<JointState>,
+    state_bytes: Vec<u8>,
+    clock_bytes: Vec<u8>,
+    stamp: Time,
+    /// The last state published.
+    published: Option<SimState>,
+    active: Sender,
+    standby: Sender,
+    k: u64,
+    accepted: u64,
+}
+
+impl WireIo {
+    fn new(joints: &'static [&'static str]) -> Self {
+        Self {
+            joints,
+            seed: seed(joints),
+            state: Reused::new(wire::state_message(INSTANCE, joints)),
+            state_bytes: Vec::new(),
+            clock_bytes: Vec::new(),
+            stamp: Time::ZERO,
+            published: None,
+            active: Sender::new("pd", joints),
+            standby: Sender::new("standby", joints),
+            k: 0,
+            accepted: 0,
+        }
+    }
+}
+
+/// u = −K·x with a stabilising K: [30, 10] for one joint, the leg's
+/// documented gains for two.
+fn pd(s: &SimState) -> Joints {
+    let n = s.position_rad.len();
+    let mut torque_nm = Joints::filled(n, 0.0).unwrap();
+    for i in 0..n {
+        let k: &[f64] = if n == 1 {
+            &[30.0, 10.0]
+        } else {
+            &control::leg::DEFAULT_GAINS_K[i]
+        };
+        for j in 0..n {
+            torque_nm[i] -= k[j] * s.position_rad[j] + k[n + j] * s.velocity_rad_s[j];
+        }
+    }
+    torque_nm
+}
+
+impl TickIo for WireIo {
+    fn publish_state(&mut self, state: &SimState, _stamp_ns: i64) {
+        wire::update_state(self.state.get_mut(), state);
+        self.stamp = self.state.header.stamp;
+        self.published = Some(*state);
+        // The writer gets a handle, serializes the message and drops the handle.
+        let published = self.state.share();
+        msgs::cdr::encode_into(&published, &mut self.state_bytes).expect("encodes");
+        drop(published);
+        let clock = Clock { clock: self.stamp };
+        msgs::cdr::encode_into(&clock, &mut self.clock_bytes).expect("encodes");
+    }
+
+    fn offer_commands(&mut self, sup: &mut Supervisor, s: &SimState, _stamp: i64) -> Waited {
+        let torque = pd(s);
+        let zero = Joints::filled(s.position_rad.len(), 0.0).unwrap();
+        let standby_speaks = !self.k.is_multiple_of(3);
+        self.k += 1;
+        let senders = [
+            (&mut self.active, torque, true),
+            (&mut self.standby, zero, standby_speaks),
+        ];
+        for (sender, torque, speaks) in senders {
+            if !speaks {
+                continue;
+            }
+            let bytes = sender.command(self.stamp, torque.as_slice());
+            let decoded = decode(self.seed.clone(), bytes);
+            let c = wire::validate_command(&decoded, self.joints, LIMITS, ORIGIN).expect("valid");
+            if sup.offer(c.source, c.stamp_ns, c.actuation) == sim_loop::Offer::Accepted {
+                self.accepted += 1;
             }
         }
-        accepted
+        Waited::Got
+    }
+}
+
+fn warm_ticks_do_not_allocate(cfg: ScenarioConfig) {
+    let scenario = Sim::new(&cfg).unwrap();
+    let joints = scenario.joint_names();
+    let gate = SwitchGate::new(30);
+    let sup = Supervisor::new(WatchdogConfig::default(), Arc::clone(&gate), "pd");
+    let mut core = TickCore::new(scenario, sup, Vec::new());
+    let mut io = WireIo::new(joints);
+    // Warm-up: both sources get their registry entry, the buffers their size.
+    for _ in 0..5 {
+        core.tick(&mut io);
+    }
+    let (_, n) = allocations(|| {
+        for _ in 0..300 {
+            let r = core.tick(&mut io);
+            assert!(r.decision.is_some() && r.refused.is_none(), "{r:?}");
+        }
     });
-    assert_eq!(accepted, 590);
+    assert_eq!(io.accepted, 305, "the active controller's every command");
     assert_eq!(
-        n, 0,
-        "allocations while validating and offering 590 commands"
+        n,
+        0,
+        "allocations in 300 warm ticks of the node's work ({} joints)",
+        joints.len()
+    );
+    // The last state went out as the message the node publishes.
+    let sent: JointState = msgs::cdr::decode(&io.state_bytes).unwrap();
+    let st = io.published.unwrap();
+    assert_eq!(sent.name, joints);
+    assert_eq!(
+        sent.header,
+        Header::new(wire::state_stamp(st.sim_time_s), INSTANCE)
+    );
+    assert_eq!(sent.position, st.position_rad.as_slice());
+    assert!(
+        st.position_rad.as_slice().iter().all(|q| q.abs() < 0.1),
+        "{st:?}"
     );
 }
 
 #[test]
-fn the_wire_work_of_a_tick_is_counted() {
-    let bytes = command(7, "pd");
-    // Per tick: the state message built and encoded, one command decoded.
-    let tick = || {
-        let (state, build) = allocations(|| {
-            JointState::single(
-                Header::new(Time { sec: 1, nanosec: 7 }, INSTANCE),
-                JOINT,
-                0.1,
-                0.2,
-                0.3,
-            )
-        });
-        let (_, encode) = allocations(|| msgs::cdr::encode(&state).expect("encodes"));
-        let (_, dec) = allocations(|| decode(&bytes));
-        (build, encode, dec)
+fn a_warm_ankle_tick_allocates_nothing() {
+    let mut a = AnkleConfig::default();
+    a.common.initial_angle_rad = 0.05;
+    warm_ticks_do_not_allocate(ScenarioConfig::Ankle(a));
+}
+
+#[test]
+fn a_warm_leg_tick_allocates_nothing() {
+    let leg = LegConfig {
+        initial_angles_rad: [0.02, -0.01],
+        ..LegConfig::default()
     };
-    let first = tick();
-    for _ in 0..100 {
-        tick();
+    warm_ticks_do_not_allocate(ScenarioConfig::Leg(leg));
+}
+
+/// A command rejected after it decoded costs nothing either (a flood of
+/// wrong commands is handled on the tick thread too).
+#[test]
+fn rejecting_a_decoded_command_allocates_nothing() {
+    use sim_node::stats::Reject;
+    const JOINTS: &[&str] = &["ankle"];
+    let mut sender = Sender::new("pd", JOINTS);
+    let mut wrong = Sender::new("pd", &["hip"]);
+    let s = seed(JOINTS);
+    let check = |bytes: &[u8]| {
+        wire::validate_command(&decode(s.clone(), bytes), JOINTS, LIMITS, ORIGIN).map(|_| ())
+    };
+    let stamp = Time { sec: 1, nanosec: 0 };
+    // Warm-up: the buffers get their size.
+    check(sender.command(stamp, &[0.0])).unwrap();
+    check(wrong.command(stamp, &[0.0])).unwrap_err();
+    let (_, n) = allocations(|| {
+        for k in 1..=100 {
+            let stamp = Time { sec: 1, nanosec: k };
+            assert_eq!(
+                check(sender.command(stamp, &[1e9])),
+                Err(Reject::OutOfRange)
+            );
+            assert_eq!(
+                check(sender.command(stamp, &[f64::NAN])),
+                Err(Reject::NonFinite)
+            );
+            assert_eq!(check(wrong.command(stamp, &[1.0])), Err(Reject::WrongJoint));
+        }
+    });
+    assert_eq!(n, 0, "allocations while rejecting 300 commands");
+}
+
+/// RustDDS's part, counted and printed, not asserted: one reliable writer
+/// and reader of the node's `/joint_command` QoS in one participant, the
+/// sample a command; per sample, what `publish` allocates on the writing
+/// thread, what `take` (decode included, in place) allocates on the reading
+/// thread, and what the whole process allocates (RustDDS's event loop
+/// sending, receiving, acknowledging).
+#[test]
+fn what_dds_allocates_per_sample_is_counted() {
+    const JOINTS: &[&str] = &["ankle"];
+    let domain = std::env::var("ROS_DOMAIN_ID")
+        .ok()
+        .and_then(|d| d.parse().ok())
+        .unwrap_or(100 + (std::process::id() % 100) as u16);
+    let ctx = msgs::ros_context_for_domain(domain).expect("context");
+    let mut node = ctx
+        .new_node(
+            ros2_client::NodeName::new("/", &format!("alloc_probe_{}", std::process::id()))
+                .unwrap(),
+            ros2_client::NodeOptions::new(),
+        )
+        .expect("node");
+    let topic_name =
+        ros2_client::Name::parse(&format!("/alloc_probe_{}", std::process::id())).unwrap();
+    let topic = node
+        .create_topic(
+            &topic_name,
+            <JointState as msgs::RosMessage>::type_name(),
+            &msgs::qos::command(),
+        )
+        .unwrap();
+    let publisher: ros2_client::Publisher<Reused<JointState>> = node
+        .create_publisher(&topic, Some(msgs::qos::command()))
+        .unwrap();
+    let subscription: ros2_client::Subscription<Command> = node
+        .create_subscription(&topic, Some(msgs::qos::command_reader()))
+        .unwrap();
+    let mut msg = Reused::new(Sender::new("pd", JOINTS).msg);
+    let s = seed(JOINTS);
+
+    // One sample written and taken; None if it did not arrive within 2 s.
+    let mut round = |k: u32, counts: &mut [usize; 3]| -> Option<Command> {
+        msg.get_mut().header.stamp = Time { sec: 1, nanosec: k };
+        msg.get_mut().effort[0] = f64::from(k) * 1e-3;
+        let all = ALL_ALLOCS.load(Ordering::Relaxed);
+        let (r, w) = allocations(|| publisher.publish(msg.share()));
+        r.expect("publish");
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let got = loop {
+            let (r, t) = allocations(|| subscription.take_seed(s.clone()));
+            if let Some((c, _)) = r.expect("take") {
+                counts[1] += t;
+                break Some(c);
+            }
+            if Instant::now() > deadline {
+                break None;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        };
+        counts[0] += w;
+        counts[2] += ALL_ALLOCS.load(Ordering::Relaxed) - all;
+        got
+    };
+    // Until matched, then warm.
+    let start = Instant::now();
+    let mut k = 0;
+    let mut scratch = [0; 3];
+    while round(k, &mut scratch).is_none() {
+        k += 1;
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "writer and reader never matched"
+        );
     }
-    // The count is per sample, not growing with the ticks.
-    let later = tick();
-    assert_eq!(first, later);
+    for _ in 0..200 {
+        k += 1;
+        round(k, &mut scratch);
+    }
+    const N: u32 = 1000;
+    let mut counts = [0; 3];
+    let mut arrived = 0;
+    for _ in 0..N {
+        k += 1;
+        if let Some(c) = round(k, &mut counts) {
+            let v = wire::validate_command(&c, JOINTS, LIMITS, ORIGIN).expect("valid");
+            assert_eq!(v.stamp_ns, 1_000_000_000 + i64::from(k));
+            arrived += 1;
+        }
+    }
+    assert_eq!(arrived, N, "every sample arrives");
+    let per = |c: usize| c as f64 / f64::from(N);
     eprintln!(
-        "allocations per tick: state built {}, encoded {}, command decoded {}",
-        later.0, later.1, later.2
+        "RustDDS allocations per sample (reliable, 1 joint command): publish {:.1} on the \
+         writing thread, take {:.1} on the reading thread, {:.1} in the whole process",
+        per(counts[0]),
+        per(counts[1]),
+        per(counts[2]),
     );
-    assert!(later.2 > 0, "decoding into an owned JointState allocates");
 }

@@ -14,11 +14,12 @@ use msgs::{qos, DiagnosticArray, DiagnosticStatus, Header, KeyValue, RosMessage}
 use ros2_client::{Name, Node, Publisher};
 use tracing::warn;
 
-use super::{stamp_of, Shared, Snapshot};
+use super::{Shared, Snapshot};
 use crate::config::{Mode, SimConfig};
 use crate::params::FallbackKind;
 use crate::stats::{get, Reject, Stats};
 use crate::supervisor::{Fallback, WatchdogState};
+use crate::wire::state_stamp;
 
 fn kv(key: &str, v: impl ToString) -> KeyValue {
     KeyValue::new(key, v)
@@ -202,7 +203,7 @@ pub(super) fn build(d: &DiagInput) -> DiagnosticArray {
         values: imp_values,
     };
     DiagnosticArray {
-        header: Header::new(stamp_of(d.sim_time_s), ""),
+        header: Header::new(state_stamp(d.sim_time_s), ""),
         status: vec![
             loop_status,
             commands,
@@ -384,6 +385,6 @@ mod tests {
         );
         assert_eq!(value(c, &format!("{}lqr", key::HEARD_PREFIX)), "7");
         assert_eq!(value(c, key::REJECTED_TOTAL), "1");
-        assert_eq!(a.header.stamp, stamp_of(1.5));
+        assert_eq!(a.header.stamp, state_stamp(1.5));
     }
 }

@@ -7,18 +7,20 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 
-use msgs::{qos, topics, Clock, Header, JointState, RosMessage, StringMsg, WrenchStamped};
+use msgs::{qos, topics, Clock, JointState, Reused, RosMessage, StringMsg, WrenchStamped};
 use ros2_client::{Name, Node, Publisher, Subscription};
 use tracing::warn;
 
 use sim_core::SimState;
 
-use super::{stamp_of, Shared};
+use super::Shared;
 use crate::stats::Stats;
+use crate::wire::{self, Command};
 
 /// Endpoints owned by the tick loop.
 pub(super) struct Endpoints {
-    pub(super) states: Publisher<JointState>,
+    /// Publishes the one state message the tick loop updates in place.
+    pub(super) states: Publisher<Reused<JointState>>,
     pub(super) clock: Publisher<Clock>,
     pub(super) active: Publisher<StringMsg>,
     pub(super) impulses: Subscription<WrenchStamped>,
@@ -28,7 +30,7 @@ pub(super) fn make_endpoints(
     node: &mut Node,
     names: &topics::Resolved,
     period: Duration,
-) -> anyhow::Result<(Endpoints, Subscription<JointState>)> {
+) -> anyhow::Result<(Endpoints, Subscription<Command>)> {
     // The tick loop's reliable writers may block at most a tenth of a period
     // when a slow reader fills their window (then the sample is dropped and
     // counted), never msgs' default 5 ms (5 ticks at 1 kHz). Same QoS policy
@@ -58,7 +60,7 @@ pub(super) fn make_endpoints(
         .create_publisher(&t, Some(qos::active_controller()))
         .context("/active_controller publisher")?;
     let t = topic::<JointState>(node, &names.joint_command, &qos::command())?;
-    let commands: Subscription<JointState> = node
+    let commands: Subscription<Command> = node
         .create_subscription(&t, Some(qos::command_reader()))
         .context("/joint_command subscription")?;
     let t = topic::<WrenchStamped>(node, &names.impulse, &qos::impulse())?;
@@ -92,17 +94,18 @@ pub(super) fn publish_active(ep: &Endpoints, name: &str) {
     }
 }
 
-/// Publish `st` on `/joint_states` and its time on `/clock`.
-pub(super) fn publish_state(ep: &Endpoints, shared: &Shared, joints: &[&str], st: &SimState) {
-    let stamp = stamp_of(st.sim_time_s);
-    let msg = JointState {
-        header: Header::new(stamp, shared.other_sims.instance()),
-        name: joints.iter().map(|j| (*j).to_owned()).collect(),
-        position: st.position_rad.as_slice().to_vec(),
-        velocity: st.velocity_rad_s.as_slice().to_vec(),
-        effort: st.applied_torque_nm.as_slice().to_vec(),
-    };
-    if let Err(e) = ep.states.publish(msg) {
+/// Publish `st` on `/joint_states` (`msg`, the node's state message, updated
+/// in place: the writer serializes it and drops its handle) and its time on
+/// `/clock`.
+pub(super) fn publish_state(
+    ep: &Endpoints,
+    shared: &Shared,
+    msg: &mut Reused<JointState>,
+    st: &SimState,
+) {
+    wire::update_state(msg.get_mut(), st);
+    let stamp = msg.header.stamp;
+    if let Err(e) = ep.states.publish(msg.share()) {
         publish_failed(&shared.stats, topics::JOINT_STATES, e);
     }
     if let Err(e) = ep.clock.publish(Clock { clock: stamp }) {

@@ -14,7 +14,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use futures::{future::Either, StreamExt};
-use msgs::JointState;
 use ros2_client::Subscription;
 use tracing::{error, info};
 
@@ -27,23 +26,24 @@ use super::sources::Episode;
 use super::{wall_now_ns, Sim};
 use crate::stats::{inc, Reject};
 use crate::supervisor::{Offer, Supervisor};
-use crate::wire::{self, JointStateSeed, OverflowCell, WrenchStampedSeed};
+use crate::wire::{self, Command, CommandFields, CommandSeed, OverflowCell, WrenchStampedSeed};
 
 /// The async stream of `/joint_command` samples.
 pub(super) trait CommandStream:
-    futures::Stream<Item = ros2_client::ReadResult<(JointState, ros2_client::MessageInfo)>> + Unpin
+    futures::Stream<Item = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>> + Unpin
 {
 }
 impl<T> CommandStream for T where
-    T: futures::Stream<Item = ros2_client::ReadResult<(JointState, ros2_client::MessageInfo)>>
-        + Unpin
+    T: futures::Stream<Item = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>> + Unpin
 {
 }
 
 /// The seeds the tick loop decodes its samples with; the cells say which
 /// bound a refused sample broke.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(super) struct Seeds {
+    /// The sim's joints, which a command's names are matched against.
+    joints: &'static [&'static str],
     command: OverflowCell,
     impulse: OverflowCell,
     commands_refused: RefusedTotal,
@@ -74,9 +74,20 @@ impl RefusedTotal {
 }
 
 impl Seeds {
-    pub(super) fn command(&self) -> JointStateSeed {
-        JointStateSeed {
+    pub(super) fn new(joints: &'static [&'static str]) -> Self {
+        Self {
+            joints,
+            command: OverflowCell::default(),
+            impulse: OverflowCell::default(),
+            commands_refused: RefusedTotal::default(),
+            impulses_refused: RefusedTotal::default(),
+        }
+    }
+
+    pub(super) fn command(&self) -> CommandSeed {
+        CommandSeed {
             limits: wire::DECODE_LIMITS,
+            joints: self.joints,
             overflow: self.command.clone(),
         }
     }
@@ -91,7 +102,7 @@ impl Seeds {
 
 /// The `/joint_command` stream of the tick loop, decoded within bounds.
 pub(super) fn command_stream<'a>(
-    commands: &'a Subscription<JointState>,
+    commands: &'a Subscription<Command>,
     seeds: &Seeds,
 ) -> impl CommandStream + 'a {
     Box::pin(commands.async_stream_seed(seeds.command()))
@@ -99,7 +110,7 @@ pub(super) fn command_stream<'a>(
 
 impl<S: CommandStream> NodeIo<'_, S> {
     /// Validate one decoded command and hand it to the supervisor.
-    fn handle_command(&self, sup: &mut Supervisor, msg: &JointState) {
+    fn handle_command(&self, sup: &mut Supervisor, msg: &Command) {
         let s = &self.shared.stats;
         let others = &self.shared.other_sims;
         let origin = wire::Origin {
@@ -109,7 +120,7 @@ impl<S: CommandStream> NodeIo<'_, S> {
         match wire::validate_command(msg, self.joints, self.limits, origin) {
             Err(Reject::OtherSim) => {
                 s.reject_command(Reject::OtherSim);
-                if let (_, Some(i)) = wire::split_source(&msg.header.frame_id) {
+                if let (_, Some(i)) = wire::split_source(msg.frame_id()) {
                     others.foreign_command(i, Instant::now());
                 }
             }
@@ -162,7 +173,7 @@ impl<S: CommandStream> NodeIo<'_, S> {
                     if let (Some(r), Some(at)) = (retry, next_retry) {
                         if Instant::now() >= at {
                             // The latency still counts from the first publish.
-                            publish_state(self.ep, self.shared, self.joints, state);
+                            publish_state(self.ep, self.shared, self.state_msg, state);
                             next_retry = Some(Instant::now() + r);
                         }
                     }

@@ -6,7 +6,7 @@
 
 use std::time::{Duration, Instant};
 
-use msgs::JointState;
+use msgs::{JointState, Reused};
 use ros2_client::{Node, ParameterValue, Subscription};
 use sim_core::{LinkTorques, SimState};
 use sim_loop::{SwitchEvent, TickIo, Waited};
@@ -17,7 +17,7 @@ use super::intake::{CommandStream, Seeds};
 use super::Shared;
 use crate::stats::inc;
 use crate::supervisor::Supervisor;
-use crate::wire::Limits;
+use crate::wire::{Command, Limits};
 
 /// What one tick borrows from the node: the endpoints, the receive path and
 /// the timing of this tick's wait.
@@ -32,7 +32,9 @@ pub(super) struct NodeIo<'a, S> {
     pub(super) limits: Limits,
     pub(super) max_torque_nm: f64,
     pub(super) seeds: &'a Seeds,
-    pub(super) commands: &'a Subscription<JointState>,
+    /// The `/joint_states` message, updated in place each publish.
+    pub(super) state_msg: &'a mut Reused<JointState>,
+    pub(super) commands: &'a Subscription<Command>,
     pub(super) stream: &'a mut S,
     /// The wait for the active command ends here.
     pub(super) wait_until: Instant,
@@ -79,7 +81,7 @@ impl<S: CommandStream> TickIo for NodeIo<'_, S> {
     }
 
     fn publish_state(&mut self, state: &SimState, _stamp_ns: i64) {
-        publish_state(self.ep, self.shared, self.joints, state);
+        publish_state(self.ep, self.shared, self.state_msg, state);
         self.published = Some(Instant::now());
     }
 

@@ -3,8 +3,8 @@
 
 use std::time::{Duration, Instant};
 
+use crate::wire::Command;
 use anyhow::bail;
-use msgs::JointState;
 use ros2_client::Subscription;
 use tracing::info;
 
@@ -21,7 +21,7 @@ impl Sim {
     pub(super) fn run_lockstep(
         &mut self,
         ctl: &smol::channel::Receiver<ControlRequest>,
-        commands: &Subscription<JointState>,
+        commands: &Subscription<Command>,
         stream: &mut impl CommandStream,
         paused: &mut bool,
     ) -> anyhow::Result<()> {

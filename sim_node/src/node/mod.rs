@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context as _};
-use msgs::{JointState, Time};
+use msgs::{JointState, Reused};
 use ros2_client::{Node, NodeName, NodeOptions, Subscription};
 use sim_core::Sim as SimWorld;
 use sim_loop::{TickCore, TickReport, Waited};
@@ -40,7 +40,7 @@ use crate::stats::{get, inc, Stats};
 use crate::supervisor::{
     Decision, Fallback, Source, Supervisor, SwitchGate, WatchdogConfig, WatchdogState,
 };
-use crate::wire::Limits;
+use crate::wire::{self, Command, Limits};
 use msgs::param_table::Choice;
 
 use endpoints::{make_endpoints, publish_active, Endpoints};
@@ -112,10 +112,6 @@ fn wall_now_ns() -> i64 {
         .unwrap_or(0)
 }
 
-fn stamp_of(sim_time_s: f64) -> Time {
-    Time::from_secs_f64(sim_time_s).unwrap_or(Time::ZERO)
-}
-
 /// The tick loop and everything it owns.
 struct Sim {
     cfg: SimConfig,
@@ -133,6 +129,8 @@ struct Sim {
     /// The watchdog label last shown in diagnostics.
     last_watchdog: Option<WatchdogState>,
     seeds: intake::Seeds,
+    /// The `/joint_states` message, updated in place and published by handle.
+    state_msg: Reused<JointState>,
 }
 
 /// How recently a controller must have been heard for a switch to it (s).
@@ -221,6 +219,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         max_velocity_rad_s: cfg.max_velocity_rad_s,
     };
     let core = TickCore::new(scenario, sup, cfg.impulses.clone());
+    let state_msg = Reused::new(wire::state_message(shared.other_sims.instance(), joints));
     let mut sim = Sim {
         cfg,
         core,
@@ -233,7 +232,8 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         log: Vec::with_capacity(log_capacity),
         period,
         last_watchdog: None,
-        seeds: intake::Seeds::default(),
+        seeds: intake::Seeds::new(joints),
+        state_msg,
     };
     info!(
         "sim '{}' (instance '{}') up: {} scenario, joints '{}', {} mode at {} Hz, {} substeps, active '{}'",
@@ -359,7 +359,7 @@ impl Sim {
     /// One whole tick ([`TickCore::tick`]) over DDS, then its bookkeeping.
     fn one_tick(
         &mut self,
-        commands: &Subscription<JointState>,
+        commands: &Subscription<Command>,
         stream: &mut impl CommandStream,
         wait_until: Instant,
         retry: Option<Duration>,
@@ -376,6 +376,7 @@ impl Sim {
             limits: self.limits,
             max_torque_nm: self.cfg.max_torque_nm,
             seeds: &self.seeds,
+            state_msg: &mut self.state_msg,
             commands,
             stream,
             wait_until,
@@ -398,7 +399,7 @@ impl Sim {
     fn run_loop(
         &mut self,
         ctl: &smol::channel::Receiver<ControlRequest>,
-        commands: &Subscription<JointState>,
+        commands: &Subscription<Command>,
     ) -> anyhow::Result<()> {
         self.wait_for_subscribers()?;
         if let Err(e) = crate::timing::set_main_thread_timer_slack_ns(self.cfg.timer_slack_ns) {

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use msgs::JointState;
+use crate::wire::Command;
 use ros2_client::Subscription;
 
 use sim_loop::Waited;
@@ -19,7 +19,7 @@ impl Sim {
     pub(super) fn run_realtime(
         &mut self,
         ctl: &smol::channel::Receiver<ControlRequest>,
-        commands: &Subscription<JointState>,
+        commands: &Subscription<Command>,
         stream: &mut impl CommandStream,
         paused: &mut bool,
         spin: Duration,

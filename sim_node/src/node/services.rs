@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use futures::{future::Either, StreamExt};
-use msgs::{qos, JointState, RosService, SetBool, Trigger, TriggerResponse};
+use msgs::{qos, RosService, SetBool, Trigger, TriggerResponse};
 use ros2_client::{Name, Node, ServiceMapping, Subscription};
 use tracing::info;
 
@@ -14,6 +14,7 @@ use super::intake::CommandStream;
 use super::Sim;
 use crate::config::{Mode, ServiceNames};
 use crate::timing::Grid;
+use crate::wire::Command;
 
 /// A request from a service to the tick loop.
 pub(super) enum Control {
@@ -179,7 +180,7 @@ impl Sim {
     pub(super) fn serve_controls(
         &mut self,
         ctl: &smol::channel::Receiver<ControlRequest>,
-        commands: &Subscription<JointState>,
+        commands: &Subscription<Command>,
         stream: &mut impl CommandStream,
         paused: &mut bool,
         grid: &mut Option<(Grid, u64)>,

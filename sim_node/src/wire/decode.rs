@@ -1,4 +1,5 @@
-//! Bounded decoding of `/joint_command` and `/impulse` samples.
+//! Bounded decoding of `/joint_command` and `/impulse` samples (the command
+//! itself is decoded in place, [`super::command`]).
 //!
 //! A sample is decoded on the tick thread, so what one sample may cost there
 //! is bounded here, before anything is allocated for it: a sequence is refused
@@ -10,14 +11,13 @@
 //!
 //! The seeds follow the field order of the ROS `.msg` definitions (that is
 //! what the CDR encoding is), exactly as the derived `Deserialize` of
-//! [`msgs::JointState`] and [`msgs::WrenchStamped`] do.
+//! [`msgs::WrenchStamped`] does.
 
 use std::fmt;
-use std::marker::PhantomData;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Arc;
 
-use msgs::{Header, JointState, Time, Wrench, WrenchStamped};
+use msgs::{Header, Time, Wrench, WrenchStamped};
 use serde::de::{self, DeserializeSeed, Deserializer, SeqAccess, Visitor};
 
 use crate::stats::Reject;
@@ -73,7 +73,7 @@ impl Overflow {
 pub struct OverflowCell(Arc<AtomicU8>);
 
 impl OverflowCell {
-    fn set(&self, o: Overflow) {
+    pub(super) fn set(&self, o: Overflow) {
         self.0.store(o as u8, Ordering::Relaxed);
     }
 
@@ -81,15 +81,6 @@ impl OverflowCell {
     pub fn take(&self) -> Option<Overflow> {
         Overflow::from_u8(self.0.swap(0, Ordering::Relaxed))
     }
-}
-
-/// A seed that decodes a [`JointState`] within `limits`.
-#[derive(Clone, Debug)]
-pub struct JointStateSeed {
-    /// What the sample may hold at most.
-    pub limits: DecodeLimits,
-    /// Where a refusal leaves the bound it broke.
-    pub overflow: OverflowCell,
 }
 
 /// A seed that decodes a [`WrenchStamped`] within `limits`.
@@ -129,45 +120,6 @@ impl Visitor<'_> for BoundedStr<'_> {
     }
 }
 
-/// A sequence of at most `max` elements, each decoded with `elem`.
-#[derive(Clone)]
-struct BoundedSeq<'a, E> {
-    max: usize,
-    elem: E,
-    cell: &'a OverflowCell,
-}
-
-impl<'de, E> DeserializeSeed<'de> for BoundedSeq<'_, E>
-where
-    E: DeserializeSeed<'de> + Clone,
-{
-    type Value = Vec<E::Value>;
-    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        d.deserialize_seq(self)
-    }
-}
-
-impl<'de, E> Visitor<'de> for BoundedSeq<'_, E>
-where
-    E: DeserializeSeed<'de> + Clone,
-{
-    type Value = Vec<E::Value>;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "a sequence of at most {} elements", self.max)
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
-        let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(self.max));
-        while let Some(v) = seq.next_element_seed(self.elem.clone())? {
-            if out.len() == self.max {
-                self.cell.set(Overflow::Sequence);
-                return Err(de::Error::invalid_length(self.max + 1, &self));
-            }
-            out.push(v);
-        }
-        Ok(out)
-    }
-}
-
 /// `std_msgs/Header` with a bounded `frame_id`.
 #[derive(Clone)]
 struct HeaderSeed<'a> {
@@ -182,7 +134,7 @@ impl<'de> DeserializeSeed<'de> for HeaderSeed<'_> {
     }
 }
 
-fn missing<E: de::Error>(i: usize, what: &dyn de::Expected) -> E {
+pub(super) fn missing<E: de::Error>(i: usize, what: &dyn de::Expected) -> E {
     E::invalid_length(i, what)
 }
 
@@ -201,62 +153,6 @@ impl<'de> Visitor<'de> for HeaderSeed<'_> {
             })?
             .ok_or_else(|| missing(1, &self))?;
         Ok(Header { stamp, frame_id })
-    }
-}
-
-impl<'de> DeserializeSeed<'de> for JointStateSeed {
-    type Value = JointState;
-    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<JointState, D::Error> {
-        d.deserialize_struct(
-            "JointState",
-            &["header", "name", "position", "velocity", "effort"],
-            self,
-        )
-    }
-}
-
-impl<'de> Visitor<'de> for JointStateSeed {
-    type Value = JointState;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("sensor_msgs/JointState")
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<JointState, A::Error> {
-        let (limits, cell) = (self.limits, &self.overflow);
-        let header = seq
-            .next_element_seed(HeaderSeed { limits, cell })?
-            .ok_or_else(|| missing(0, &self))?;
-        let name = seq
-            .next_element_seed(BoundedSeq {
-                max: limits.max_elements,
-                elem: BoundedStr {
-                    max: limits.max_string_bytes,
-                    what: Overflow::Name,
-                    cell,
-                },
-                cell,
-            })?
-            .ok_or_else(|| missing(1, &self))?;
-        let floats = BoundedSeq {
-            max: limits.max_elements,
-            elem: PhantomData::<f64>,
-            cell,
-        };
-        let position = seq
-            .next_element_seed(floats.clone())?
-            .ok_or_else(|| missing(2, &self))?;
-        let velocity = seq
-            .next_element_seed(floats.clone())?
-            .ok_or_else(|| missing(3, &self))?;
-        let effort = seq
-            .next_element_seed(floats)?
-            .ok_or_else(|| missing(4, &self))?;
-        Ok(JointState {
-            header,
-            name,
-            position,
-            velocity,
-            effort,
-        })
     }
 }
 
@@ -295,10 +191,7 @@ mod tests {
     };
 
     /// Decode header-prefixed CDR bytes with a seed, the way the subscriber does.
-    fn decode_with<S, T>(seed: S, bytes: &[u8]) -> Result<T, String>
-    where
-        S: for<'de> DeserializeSeed<'de, Value = T>,
-    {
+    fn decode_with(seed: WrenchStampedSeed, bytes: &[u8]) -> Result<WrenchStamped, String> {
         use ros2_client::dds::rustdds::serialization as ser;
         ser::deserialize_from_cdr_with_decoder_and_rep_id(
             &bytes[4..],
@@ -309,18 +202,8 @@ mod tests {
         .map_err(|e| e.to_string())
     }
 
-    fn js(frame: &str, names: usize, efforts: usize) -> JointState {
-        JointState {
-            header: Header::new(Time { sec: 3, nanosec: 7 }, frame),
-            name: vec!["ankle".into(); names],
-            position: vec![],
-            velocity: vec![0.5],
-            effort: vec![1.5; efforts],
-        }
-    }
-
-    fn seed() -> JointStateSeed {
-        JointStateSeed {
+    fn seed() -> WrenchStampedSeed {
+        WrenchStampedSeed {
             limits: LIM,
             overflow: OverflowCell::default(),
         }
@@ -328,12 +211,6 @@ mod tests {
 
     #[test]
     fn decodes_what_the_derived_deserializer_decodes() {
-        let m = js("lqr", 1, 4);
-        let bytes = msgs::cdr::encode(&m).unwrap();
-        let s = seed();
-        assert_eq!(decode_with(s.clone(), &bytes).unwrap(), m);
-        assert_eq!(msgs::cdr::decode::<JointState>(&bytes).unwrap(), m);
-        assert_eq!(s.overflow.take(), None);
         let w = WrenchStamped {
             header: Header::new(Time { sec: 1, nanosec: 2 }, "world"),
             wrench: Wrench {
@@ -342,59 +219,30 @@ mod tests {
             },
         };
         let bytes = msgs::cdr::encode(&w).unwrap();
-        let ws = WrenchStampedSeed {
-            limits: LIM,
-            overflow: OverflowCell::default(),
-        };
-        assert_eq!(decode_with(ws, &bytes).unwrap(), w);
+        let ws = seed();
+        assert_eq!(decode_with(ws.clone(), &bytes).unwrap(), w);
+        assert_eq!(msgs::cdr::decode::<WrenchStamped>(&bytes).unwrap(), w);
+        assert_eq!(ws.overflow.take(), None);
     }
 
     #[test]
-    fn refuses_each_oversized_field_and_says_which() {
-        for (m, want) in [
-            (js(&"x".repeat(17), 1, 1), Overflow::FrameId),
-            (js("lqr", 5, 1), Overflow::Sequence),
-            (js("lqr", 1, 5), Overflow::Sequence),
-            (
-                JointState {
-                    name: vec!["n".repeat(17)],
-                    ..js("lqr", 0, 1)
-                },
-                Overflow::Name,
-            ),
-        ] {
-            let bytes = msgs::cdr::encode(&m).unwrap();
-            let s = seed();
-            assert!(decode_with(s.clone(), &bytes).is_err(), "{want:?}");
-            assert_eq!(s.overflow.take(), Some(want));
-            assert_eq!(s.overflow.take(), None, "cleared by reading");
-        }
+    fn refuses_an_oversized_frame_id_and_says_so() {
         let w = WrenchStamped {
             header: Header::new(Time::ZERO, "w".repeat(17)),
             wrench: Wrench::default(),
         };
-        let ws = WrenchStampedSeed {
-            limits: LIM,
-            overflow: OverflowCell::default(),
-        };
+        let ws = seed();
         assert!(decode_with(ws.clone(), &msgs::cdr::encode(&w).unwrap()).is_err());
         assert_eq!(ws.overflow.take(), Some(Overflow::FrameId));
-    }
-
-    #[test]
-    fn a_huge_sequence_is_refused() {
-        let m = js("lqr", 1_000_000, 1);
-        let bytes = msgs::cdr::encode(&m).unwrap();
-        let s = seed();
-        assert!(decode_with(s.clone(), &bytes).is_err());
-        assert_eq!(s.overflow.take(), Some(Overflow::Sequence));
+        assert_eq!(ws.overflow.take(), None, "cleared by reading");
     }
 
     #[test]
     fn truncated_input_is_an_error_without_an_overflow() {
-        let bytes = msgs::cdr::encode(&js("lqr", 1, 1)).unwrap();
-        let s = seed();
-        assert!(decode_with(s.clone(), &bytes[..bytes.len() - 6]).is_err());
-        assert_eq!(s.overflow.take(), None);
+        let w = WrenchStamped::default();
+        let bytes = msgs::cdr::encode(&w).unwrap();
+        let ws = seed();
+        assert!(decode_with(ws.clone(), &bytes[..bytes.len() - 6]).is_err());
+        assert_eq!(ws.overflow.take(), None);
     }
 }
