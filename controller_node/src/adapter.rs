@@ -10,7 +10,7 @@
 //! order by name, and the command names every joint in the model's order.
 
 use control::{match_names, Joints, JointsCommand, JointsState, NameMismatch, MAX_JOINTS};
-use msgs::{Header, JointState};
+use msgs::{JointState, Time};
 
 /// Why an incoming state was not answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -118,29 +118,42 @@ pub fn command_msg(
     names: &[String],
     cmd: &JointsCommand,
 ) -> JointState {
-    let (velocity, effort) = match cmd {
-        JointsCommand::Torque { torque_nm } => (Vec::new(), torque_nm.as_slice().to_vec()),
+    let mut msg = JointState::default();
+    msg.header.frame_id.push_str(frame_id);
+    set_command(&mut msg, state_msg.header.stamp, names, cmd);
+    msg
+}
+
+/// Set `msg`, a command message reused from state to state, to `cmd`
+/// answering the state stamped `stamp`, as [`command_msg`] builds it (the
+/// frame_id is the caller's:
+/// [`write_command_frame_id`](crate::state_guard::write_command_frame_id)).
+/// Reuses `msg`'s buffers: allocates nothing while the names and the kind
+/// of command stay.
+pub fn set_command(msg: &mut JointState, stamp: Time, names: &[String], cmd: &JointsCommand) {
+    msg.header.stamp = stamp;
+    if msg.name != names {
+        msg.name.clear();
+        msg.name.extend(names.iter().cloned());
+    }
+    msg.position.clear();
+    let (velocity, effort): (&[f64], &[f64]) = match cmd {
+        JointsCommand::Torque { torque_nm } => (&[], torque_nm.as_slice()),
         JointsCommand::Motor {
             velocity_rad_s,
             max_torque_nm,
-        } => (
-            velocity_rad_s.as_slice().to_vec(),
-            max_torque_nm.as_slice().to_vec(),
-        ),
+        } => (velocity_rad_s.as_slice(), max_torque_nm.as_slice()),
     };
-    JointState {
-        header: Header::new(state_msg.header.stamp, frame_id),
-        name: names.to_vec(),
-        position: Vec::new(),
-        velocity,
-        effort,
+    for (field, values) in [(&mut msg.velocity, velocity), (&mut msg.effort, effort)] {
+        field.clear();
+        field.extend_from_slice(values);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msgs::Time;
+    use msgs::Header;
 
     fn st(names: &[&str], p: &[f64], v: &[f64]) -> JointState {
         JointState {
@@ -155,6 +168,27 @@ mod tests {
             position: p.to_vec(),
             velocity: v.to_vec(),
             effort: vec![0.0; p.len()],
+        }
+    }
+
+    #[test]
+    fn a_reused_command_message_is_the_one_built_afresh() {
+        let names: Vec<String> = vec!["ankle".into(), "hip".into()];
+        let torque = JointsCommand::Torque {
+            torque_nm: Joints::new(&[1.0, -2.0]).unwrap(),
+        };
+        let motor = JointsCommand::Motor {
+            velocity_rad_s: Joints::new(&[0.5, 0.25]).unwrap(),
+            max_torque_nm: Joints::new(&[20.0, 10.0]).unwrap(),
+        };
+        let mut reused = JointState::default();
+        for (k, cmd) in [&torque, &motor, &torque, &motor].into_iter().enumerate() {
+            let mut m = st(&["ankle", "hip"], &[0.0, 0.0], &[0.0, 0.0]);
+            m.header.stamp.sec = k as i32;
+            let frame = crate::state_guard::command_frame_id("lqr", "sim#1");
+            crate::state_guard::write_command_frame_id(&mut reused.header.frame_id, "lqr", "sim#1");
+            set_command(&mut reused, m.header.stamp, &names, cmd);
+            assert_eq!(reused, command_msg(&m, &frame, &names, cmd), "{k}");
         }
     }
 

@@ -15,14 +15,14 @@ use control::law::Controller;
 use control::{JointsState, ScenarioKind};
 use futures::StreamExt;
 
-use msgs::{qos, JointState, RosMessage, StringMsg};
+use msgs::{qos, JointState, Reused, RosMessage, StringMsg};
 use ros2_client::{Name, NodeName, NodeOptions, Publisher};
 use tracing::{info, warn};
 
-use crate::adapter::{command_msg, state_from_msg, JointNames};
+use crate::adapter::{set_command, state_from_msg, JointNames};
 use crate::config::{apply_parameter, build_design, declared, ControllerConfig};
 use crate::design::{row_major, Design};
-use crate::state_guard::{command_frame_id, Admit, StateGuard};
+use crate::state_guard::{write_command_frame_id, Admit, StateGuard};
 
 /// A reconfigured law waiting to be swapped in.
 #[derive(Default)]
@@ -145,7 +145,8 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         JointState::type_name(),
         &qos::command(),
     )?;
-    let commands: Publisher<JointState> = node
+    // One command message, updated in place per state and published by handle.
+    let commands: Publisher<Reused<JointState>> = node
         .create_publisher(&t, Some(qos::command()))
         .context("/joint_command publisher")?;
     let t = topic(
@@ -169,6 +170,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         (_, None) => JointNames::learned(design.joints()),
     };
     let mut last_state: Option<JointsState> = None;
+    let mut command = Reused::new(JointState::default());
     let name = cfg.name.clone();
     // Follow a new sim instance after 10 periods without the followed one.
     let mut guard = StateGuard::new(Duration::from_secs_f64(
@@ -252,7 +254,10 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     match controller.update_joints(&state) {
                         Ok(cmd) => {
                             let names = model.names().unwrap_or_default();
-                            if let Err(e) = commands.publish(command_msg(&msg, &command_frame_id(&name, &msg.header.frame_id), names, &cmd)) {
+                            let m = command.get_mut();
+                            write_command_frame_id(&mut m.header.frame_id, &name, &msg.header.frame_id);
+                            set_command(m, msg.header.stamp, names, &cmd);
+                            if let Err(e) = commands.publish(command.share()) {
                                 warn!("publishing /joint_command failed: {e:?}");
                             } else {
                                 counters.commands.fetch_add(1, Ordering::Relaxed);

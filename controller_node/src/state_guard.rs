@@ -116,10 +116,20 @@ impl StateGuard {
 /// frame_id is `instance`: `<controller>@<instance>`, or the plain name when
 /// the state named no instance.
 pub fn command_frame_id(controller: &str, instance: &str) -> String {
-    if instance.is_empty() {
-        controller.to_owned()
-    } else {
-        format!("{controller}{INSTANCE_SEPARATOR}{instance}")
+    let mut out = String::new();
+    write_command_frame_id(&mut out, controller, instance);
+    out
+}
+
+/// [`command_frame_id`] written into `out`, replacing its contents: no
+/// allocation once `out` has held one as long (the node reuses its
+/// command's frame_id from state to state).
+pub fn write_command_frame_id(out: &mut String, controller: &str, instance: &str) {
+    out.clear();
+    out.push_str(controller);
+    if !instance.is_empty() {
+        out.push(INSTANCE_SEPARATOR);
+        out.push_str(instance);
     }
 }
 
