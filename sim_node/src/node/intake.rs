@@ -1,10 +1,14 @@
 //! The receive path: waiting for the active command, draining what is
 //! queued on `/joint_command`, and taking the `/impulse` messages of a tick.
 //!
-//! Samples are decoded on the tick thread, so they are decoded with the
-//! bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`] costs a
-//! few elements' decoding, is counted under the reason its oversized field
-//! earns, and never allocates its full size. A sample over
+//! Samples are decoded on the tick thread: RustDDS's event loop only stores
+//! a received payload in the reader's cache, and the seed runs over those
+//! bytes inside `take_seed` and the stream's `poll_next`, both called here
+//! (the stream under `smol::block_on`, on this thread). So they are decoded
+//! with the bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`]
+//! costs a few elements' decoding, is counted under the reason its oversized
+//! field earns, and never allocates its full size; a command is decoded in
+//! place ([`wire::Command`]) and allocates nothing. A sample over
 //! [`msgs::MAX_SAMPLE_BYTES`] never gets that far: DDS refuses it on its first
 //! fragment (see `msgs::ros_context`) and reports it, and it is counted here
 //! as `too_large`.
