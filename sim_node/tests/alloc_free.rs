@@ -341,14 +341,14 @@ fn what_dds_allocates_per_sample_is_counted() {
     let mut msg = Reused::new(Sender::new("pd", JOINTS).msg);
     let s = seed(JOINTS);
 
-    // One sample written and taken; None if it did not arrive within 2 s.
-    let mut round = |k: u32, counts: &mut [usize; 3]| -> Option<Command> {
+    // One sample written and taken; None if it did not arrive within `wait`.
+    let mut round = |k: u32, counts: &mut [usize; 3], wait: Duration| -> Option<Command> {
         msg.get_mut().header.stamp = Time { sec: 1, nanosec: k };
         msg.get_mut().effort[0] = f64::from(k) * 1e-3;
         let all = ALL_ALLOCS.load(Ordering::Relaxed);
         let (r, w) = allocations(|| publisher.publish(msg.share()));
         r.expect("publish");
-        let deadline = Instant::now() + Duration::from_secs(2);
+        let deadline = Instant::now() + wait;
         let got = loop {
             let (r, t) = allocations(|| subscription.take_seed(s.clone()));
             if let Some((c, _)) = r.expect("take") {
@@ -364,27 +364,30 @@ fn what_dds_allocates_per_sample_is_counted() {
         counts[2] += ALL_ALLOCS.load(Ordering::Relaxed) - all;
         got
     };
-    // Until matched, then warm.
+    // Until matched (a sample written before is not delivered), then warm.
     let start = Instant::now();
     let mut k = 0;
     let mut scratch = [0; 3];
-    while round(k, &mut scratch).is_none() {
+    while round(k, &mut scratch, Duration::from_millis(200)).is_none() {
         k += 1;
         assert!(
-            start.elapsed() < Duration::from_secs(20),
+            start.elapsed() < Duration::from_secs(60),
             "writer and reader never matched"
         );
     }
+    // Each sample arrives before the next is written: a reliable pair on
+    // one host delivers every sample, so a generous wait only absorbs load.
+    let wait = Duration::from_secs(10);
     for _ in 0..200 {
         k += 1;
-        round(k, &mut scratch);
+        round(k, &mut scratch, wait).expect("a warm-up sample arrives");
     }
     const N: u32 = 1000;
     let mut counts = [0; 3];
     let mut arrived = 0;
     for _ in 0..N {
         k += 1;
-        if let Some(c) = round(k, &mut counts) {
+        if let Some(c) = round(k, &mut counts, wait) {
             let v = wire::validate_command(&c, JOINTS, LIMITS, ORIGIN).expect("valid");
             assert_eq!(v.stamp_ns, 1_000_000_000 + i64::from(k));
             arrived += 1;
