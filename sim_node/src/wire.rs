@@ -7,6 +7,11 @@
 //! instance whose state it answers: `<controller>` or
 //! `<controller>@<instance>` (`@` cannot occur in a ROS name). The sim's
 //! instance is the `header.frame_id` of its `/joint_states`.
+//!
+//! Neither direction allocates per tick once warm: a command is decoded in
+//! place ([`Command`], by [`CommandSeed`]) and validated by the same rules as
+//! a whole message ([`validate_command`]); the state message is built once
+//! ([`state_message`]) and updated in place ([`update_state`]).
 
 mod command;
 mod decode;
