@@ -138,6 +138,32 @@ impl Durations {
 }
 
 impl Cli {
+    /// The JSON output: `--out`, else `bench/results.json` of the repository.
+    pub fn out_path(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| repo_root().join("bench").join("results.json"))
+    }
+
+    /// The Markdown file that gets the results section: `--readme`, else `README.md` next to
+    /// the JSON output; `None` with `--no-readme`.
+    pub fn readme_path(&self) -> Option<PathBuf> {
+        (!self.no_readme).then(|| {
+            self.readme.clone().unwrap_or_else(|| {
+                self.out_path()
+                    .parent()
+                    .map_or_else(|| PathBuf::from("README.md"), |p| p.join("README.md"))
+            })
+        })
+    }
+
+    /// Where the children's logs go: `--log-dir`, else `/tmp/bench-logs/<pid>`.
+    pub fn log_dir_path(&self) -> PathBuf {
+        self.log_dir.clone().unwrap_or_else(|| {
+            PathBuf::from("/tmp/bench-logs").join(std::process::id().to_string())
+        })
+    }
+
     /// Durations of this run (with `--segment-s` applied).
     pub fn durations(&self) -> Durations {
         let mut d = if self.quick {

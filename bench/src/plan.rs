@@ -8,7 +8,6 @@
 //! part running and the time so far (hidden when stderr is not a terminal).
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -115,16 +114,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let d = cli.durations();
     let repo = cli::repo_root();
-    let out = cli
-        .out
-        .clone()
-        .unwrap_or_else(|| repo.join("bench").join("results.json"));
-    let readme = (!cli.no_readme).then(|| {
-        cli.readme.clone().unwrap_or_else(|| {
-            out.parent()
-                .map_or_else(|| PathBuf::from("README.md"), |p| p.join("README.md"))
-        })
-    });
+    let out = cli.out_path();
+    let readme = cli.readme_path();
     let mut skipped: Vec<String> = Vec::new();
     // Without a Python with rclpy the run goes on with the Rust controller, saying so once.
     let python = if cli.no_rclpy {
@@ -150,10 +141,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
             .unwrap_or_default()
     });
     let bin_dir = cli::bin_dir(cli);
-    let log_dir = cli
-        .log_dir
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("/tmp/bench-logs").join(std::process::id().to_string()));
+    let log_dir = cli.log_dir_path();
     let sched = Sched {
         rt_prio: cli.rt_prio,
         timer_slack_ns: cli.timer_slack_ns,

@@ -486,23 +486,11 @@ fn robot_result(
 /// The robots measurement as `cli` asks (`counts` from [`Cli::robot_counts`]).
 pub fn run(cli: &Cli, counts: &[u32]) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let repo = cli::repo_root();
-    let out = cli
-        .out
-        .clone()
-        .unwrap_or_else(|| repo.join("bench").join("results.json"));
-    let readme = (!cli.no_readme).then(|| {
-        cli.readme.clone().unwrap_or_else(|| {
-            out.parent()
-                .map_or_else(|| PathBuf::from("README.md"), |p| p.join("README.md"))
-        })
-    });
+    let out = cli.out_path();
+    let readme = cli.readme_path();
     // Refuse before measuring if the JSON could not be merged into.
     report::read_json_object(&out)?;
-    let log_dir = cli
-        .log_dir
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("/tmp/bench-logs").join(std::process::id().to_string()));
+    let log_dir = cli.log_dir_path();
     let sched = Sched {
         rt_prio: cli.rt_prio,
         timer_slack_ns: cli.timer_slack_ns,
