@@ -379,16 +379,8 @@ mod tests {
         }
     }
 
-    /// Decode header-prefixed CDR bytes with a seed, the way the subscriber does.
     fn decode(seed: CommandSeed, bytes: &[u8]) -> Result<Command, String> {
-        use ros2_client::dds::rustdds::serialization as ser;
-        ser::deserialize_from_cdr_with_decoder_and_rep_id(
-            &bytes[4..],
-            ser::RepresentationIdentifier::CDR_LE,
-            seed,
-        )
-        .map(|(v, _)| v)
-        .map_err(|e| e.to_string())
+        crate::wire::decode::tests::decode_seeded(seed, bytes)
     }
 
     fn js(frame: &str, names: &[&str], vel: &[f64], eff: &[f64]) -> JointState {

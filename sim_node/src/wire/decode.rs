@@ -181,7 +181,7 @@ impl<'de> Visitor<'de> for WrenchStampedSeed {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use msgs::Vector3;
 
@@ -191,7 +191,10 @@ mod tests {
     };
 
     /// Decode header-prefixed CDR bytes with a seed, the way the subscriber does.
-    fn decode_with(seed: WrenchStampedSeed, bytes: &[u8]) -> Result<WrenchStamped, String> {
+    pub(in crate::wire) fn decode_seeded<'de, S: serde::de::DeserializeSeed<'de>>(
+        seed: S,
+        bytes: &'de [u8],
+    ) -> Result<S::Value, String> {
         use ros2_client::dds::rustdds::serialization as ser;
         ser::deserialize_from_cdr_with_decoder_and_rep_id(
             &bytes[4..],
@@ -220,7 +223,7 @@ mod tests {
         };
         let bytes = msgs::cdr::encode(&w).unwrap();
         let ws = seed();
-        assert_eq!(decode_with(ws.clone(), &bytes).unwrap(), w);
+        assert_eq!(decode_seeded(ws.clone(), &bytes).unwrap(), w);
         assert_eq!(msgs::cdr::decode::<WrenchStamped>(&bytes).unwrap(), w);
         assert_eq!(ws.overflow.take(), None);
     }
@@ -232,7 +235,7 @@ mod tests {
             wrench: Wrench::default(),
         };
         let ws = seed();
-        assert!(decode_with(ws.clone(), &msgs::cdr::encode(&w).unwrap()).is_err());
+        assert!(decode_seeded(ws.clone(), &msgs::cdr::encode(&w).unwrap()).is_err());
         assert_eq!(ws.overflow.take(), Some(Overflow::FrameId));
         assert_eq!(ws.overflow.take(), None, "cleared by reading");
     }
@@ -242,7 +245,7 @@ mod tests {
         let w = WrenchStamped::default();
         let bytes = msgs::cdr::encode(&w).unwrap();
         let ws = seed();
-        assert!(decode_with(ws.clone(), &bytes[..bytes.len() - 6]).is_err());
+        assert!(decode_seeded(ws.clone(), &bytes[..bytes.len() - 6]).is_err());
         assert_eq!(ws.overflow.take(), None);
     }
 }
