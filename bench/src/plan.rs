@@ -482,13 +482,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     println!("{md}");
     say(&format!(
-        "wrote {}{} in {:.0} s",
-        out.display(),
-        readme
-            .as_ref()
-            .map(|p| format!(" and {}", p.display()))
-            .unwrap_or_default(),
-        t0.elapsed().as_secs_f64()
+        "wrote {}",
+        report::wrote(&out, readme.as_deref(), t0)
     ));
     if !results.errors.is_empty() {
         anyhow::bail!(

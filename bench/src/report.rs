@@ -647,3 +647,19 @@ pub fn write_section(path: &Path, begin: &str, end: &str, body: &str) -> anyhow:
     };
     std::fs::write(path, new).with_context(|| format!("writing {}", path.display()))
 }
+
+/// "`out` and `readme` in N s": what a run wrote, for its last line.
+pub fn wrote(
+    out: &std::path::Path,
+    readme: Option<&std::path::Path>,
+    t0: std::time::Instant,
+) -> String {
+    format!(
+        "{}{} in {:.0} s",
+        out.display(),
+        readme
+            .map(|p| format!(" and {}", p.display()))
+            .unwrap_or_default(),
+        t0.elapsed().as_secs_f64()
+    )
+}

@@ -547,13 +547,8 @@ pub fn run(cli: &Cli, counts: &[u32]) -> anyhow::Result<()> {
     }
     println!("{md}");
     eprintln!(
-        "bench: wrote the robots key of {}{} in {:.0} s",
-        out.display(),
-        readme
-            .as_ref()
-            .map(|p| format!(" and {}", p.display()))
-            .unwrap_or_default(),
-        t0.elapsed().as_secs_f64()
+        "bench: wrote the robots key of {}",
+        crate::report::wrote(&out, readme.as_deref(), t0)
     );
     Ok(())
 }
