@@ -11,12 +11,14 @@
 //!    *loop closed* instant is exact: the sim's "up" log line plus its first in-time command's
 //!    tick / rate (the latency CSV); `discovery_s` is from the first spawn to the last robot's.
 //! 2. **Window** ([`WINDOW_QUICK_S`] / [`WINDOW_FULL_S`], or `--segment-s`, per robot; the
-//!    bench measures one diagnostics period longer), after a settle second: `/proc` of every process sampled every [`SAMPLE_MS`] ms (CPU, RSS, threads; open
-//!    fds once, mid-window), the host's UDP datagram counters at both ends.
+//!    bench measures two diagnostics periods longer), after a settle second: `/proc` of every
+//!    process sampled every [`SAMPLE_MS`] ms (CPU, RSS, threads; open fds once, mid-window),
+//!    the host's UDP datagram counters at both ends.
 //! 3. **Stop**: the sims first (SIGINT: each prints its totals), then the controllers. Per
-//!    robot the window starts at its sim's first diagnostics sample after the window began:
-//!    stale ticks (held + fallback) and latency from the CSV rows from that tick on, overruns
-//!    from the sim's total minus that sample's.
+//!    robot the window starts at its sim's first diagnostics sample after the window began and
+//!    ends at its first sample a window of ticks later (both before the stop): stale ticks
+//!    (held + fallback) and latency from the CSV rows between those ticks, overruns from the
+//!    difference of the two samples.
 //!
 //! N **held** when every robot closed its loop and had 0 stale ticks and 0 overruns in the
 //! window. The run stops at the first N that did not hold (unless `--robots-all`). Results go
@@ -336,9 +338,11 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
         ..Samples::default()
     };
     let mut fds_taken = false;
-    // One diagnostics period longer: each robot's window starts at its sim's first sample
-    // after `window_from`, up to a second later, and still lasts `window_s`.
-    let window = Duration::from_secs_f64(window_s + 1.0);
+    // Two diagnostics periods longer: each robot's window starts at its sim's first sample
+    // after `window_from`, up to a second later, and ends at its first sample `window_s` of
+    // ticks after that, up to a second later again; so it lasts `window_s` and ends before
+    // the stop (see `robot_result`).
+    let window = Duration::from_secs_f64(window_s + 2.0);
     while window_from.elapsed() < window {
         check_interrupted()?;
         check_alive(&mut fleet)?;
@@ -371,7 +375,7 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
     let mut per_robot = Vec::with_capacity(n as usize);
     let mut latencies: Vec<u32> = Vec::new();
     for r in &fleet.robots {
-        let (res, lat) = robot_result(r, &diag_samples, window_from, t0);
+        let (res, lat) = robot_result(r, &diag_samples, (window_from, window_end), window_s, t0);
         latencies.extend(lat);
         per_robot.push(res);
     }
@@ -423,7 +427,8 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
 fn robot_result(
     r: &Robot,
     diag: &[DiagSample],
-    window_from: Instant,
+    (window_from, window_end): (Instant, Instant),
+    window_s: f64,
     t0: SystemTime,
 ) -> (RobotResult, Vec<u32>) {
     let log = r.sim.output();
@@ -438,9 +443,21 @@ fn robot_result(
         .zip(first_active)
         .map(|(up, k)| up + k as f64 / RATE_HZ);
     let round = |x: f64| (x * 1000.0).round() / 1000.0;
-    let baseline = diag
-        .iter()
-        .find(|d| d.sim == r.sim_name && d.at >= window_from);
+    // The robot's window, in its own ticks: from its first diagnostics sample in the window to
+    // its first one `window_s` of ticks later (else its last one before the stop). Ticks after
+    // it are left out: once the stop starts, 3N participants leave the domain at once, which
+    // is not the load of robots running side by side.
+    let own = || {
+        diag.iter()
+            .filter(|d| d.sim == r.sim_name && d.at < window_end)
+    };
+    let baseline = own().find(|d| d.at >= window_from);
+    let window_ticks = (window_s * RATE_HZ).round() as u64;
+    let end = baseline.and_then(|b| {
+        own()
+            .find(|d| d.ticks >= b.ticks + window_ticks)
+            .or_else(|| own().filter(|d| d.ticks > b.ticks).last())
+    });
     let mut res = RobotResult {
         namespace: r.namespace.clone(),
         closed: first_active.is_some(),
@@ -450,7 +467,7 @@ fn robot_result(
         stale: 0,
         fallback: 0,
         overruns: 0,
-        exact: baseline.is_some() && totals.is_some(),
+        exact: end.is_some(),
         total_ticks: totals.map_or(0, |t| t.ticks),
     };
     let mut lat = Vec::new();
@@ -464,7 +481,11 @@ fn robot_result(
         res.overruns = totals.map_or(0, |t| t.overruns);
         return (res, lat);
     };
-    for t in ticks.iter().filter(|t| t.tick >= start_tick) {
+    let end_tick = end.map_or(u64::MAX, |e| e.ticks);
+    for t in ticks
+        .iter()
+        .filter(|t| t.tick >= start_tick && t.tick < end_tick)
+    {
         res.ticks += 1;
         match t.source {
             Source::Active => lat.extend(t.latency_us),
@@ -476,6 +497,7 @@ fn robot_result(
         }
     }
     res.overruns = match (totals, baseline) {
+        (_, Some(b)) if end.is_some() => end.map_or(0, |e| e.overruns.saturating_sub(b.overruns)),
         (Some(t), Some(b)) => t.overruns.saturating_sub(b.overruns),
         (Some(t), None) => t.overruns,
         (None, _) => 0,

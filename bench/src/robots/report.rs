@@ -37,8 +37,8 @@ pub struct RobotResult {
     pub fallback: u64,
     /// Overruns in the window.
     pub overruns: u64,
-    /// Whether a diagnostics sample and the sim's totals bounded the window exactly (else the
-    /// window starts a second after the loop closed, and overruns are the whole run's).
+    /// Whether two diagnostics samples bounded the window exactly (else the window starts a
+    /// second after the loop closed and runs to the stop, and overruns are the whole run's).
     pub exact: bool,
     /// The sim's ticks over the whole run.
     pub total_ticks: u64,
