@@ -443,21 +443,9 @@ fn robot_result(
         .zip(first_active)
         .map(|(up, k)| up + k as f64 / RATE_HZ);
     let round = |x: f64| (x * 1000.0).round() / 1000.0;
-    // The robot's window, in its own ticks: from its first diagnostics sample in the window to
-    // its first one `window_s` of ticks later (else its last one before the stop). Ticks after
-    // it are left out: once the stop starts, 3N participants leave the domain at once, which
-    // is not the load of robots running side by side.
-    let own = || {
-        diag.iter()
-            .filter(|d| d.sim == r.sim_name && d.at < window_end)
-    };
-    let baseline = own().find(|d| d.at >= window_from);
     let window_ticks = (window_s * RATE_HZ).round() as u64;
-    let end = baseline.and_then(|b| {
-        own()
-            .find(|d| d.ticks >= b.ticks + window_ticks)
-            .or_else(|| own().filter(|d| d.ticks > b.ticks).last())
-    });
+    let (baseline, end) =
+        window_samples(diag, &r.sim_name, (window_from, window_end), window_ticks);
     let mut res = RobotResult {
         namespace: r.namespace.clone(),
         closed: first_active.is_some(),
@@ -503,6 +491,26 @@ fn robot_result(
         (None, _) => 0,
     };
     (res, lat)
+}
+
+/// The diagnostics samples of `sim` that bound its window, in its own ticks: its first sample
+/// in `[from, end)` and its first one `window_ticks` later (else its last one before `end`).
+/// `end` is the stop: ticks after it are left out, since then 3N participants leave the domain
+/// at once, which is not the load of robots running side by side.
+fn window_samples<'a>(
+    diag: &'a [DiagSample],
+    sim: &str,
+    (from, end): (Instant, Instant),
+    window_ticks: u64,
+) -> (Option<&'a DiagSample>, Option<&'a DiagSample>) {
+    let own = || diag.iter().filter(|d| d.sim == sim && d.at < end);
+    let first = own().find(|d| d.at >= from);
+    let last = first.and_then(|b| {
+        own()
+            .find(|d| d.ticks >= b.ticks + window_ticks)
+            .or_else(|| own().rfind(|d| d.ticks > b.ticks))
+    });
+    (first, last)
 }
 
 /// The robots measurement as `cli` asks (`counts` from [`Cli::robot_counts`]).
@@ -594,6 +602,47 @@ mod tests {
         assert_eq!(day_diff(5.0, 4.0), -1.0);
         let t = UNIX_EPOCH + Duration::from_secs(3 * 86_400 + 3_600);
         assert_eq!(day_s(t), 3_600.0);
+    }
+
+    #[test]
+    fn a_window_is_bounded_by_its_own_samples_before_the_stop() {
+        let t0 = Instant::now();
+        let sample = |sim: &str, s: u64, ticks: u64| DiagSample {
+            at: t0 + Duration::from_secs(s),
+            sim: sim.into(),
+            applied: 1,
+            ticks,
+            overruns: s,
+            stale: 0,
+            fallback: 0,
+        };
+        // One sample a second at 30 Hz; another robot's samples interleaved.
+        let diag: Vec<DiagSample> = (0..10)
+            .flat_map(|s| [sample("robot1/sim", s, 30 * s), sample("robot2/sim", s, 5)])
+            .collect();
+        let at = |s| t0 + Duration::from_secs(s);
+        let ticks = |(a, b): (Option<&DiagSample>, Option<&DiagSample>)| {
+            (a.map(|d| d.ticks), b.map(|d| d.ticks))
+        };
+        // From the first sample at or after the start to the first one 90 ticks later.
+        let w = window_samples(&diag, "robot1/sim", (at(2), at(9)), 90);
+        assert_eq!(ticks(w), (Some(60), Some(150)));
+        // A window that does not fit before the stop ends at the last sample before it.
+        let w = window_samples(&diag, "robot1/sim", (at(2), at(6)), 150);
+        assert_eq!(ticks(w), (Some(60), Some(150)));
+        // No sample after the start: no window; one sample only: no end.
+        assert_eq!(
+            ticks(window_samples(&diag, "robot1/sim", (at(20), at(30)), 30)),
+            (None, None)
+        );
+        assert_eq!(
+            ticks(window_samples(&diag, "robot1/sim", (at(9), at(30)), 30)),
+            (Some(270), None)
+        );
+        assert_eq!(
+            ticks(window_samples(&diag, "robot3/sim", (at(0), at(9)), 30)),
+            (None, None)
+        );
     }
 
     #[test]
