@@ -11,12 +11,14 @@
 //!    *loop closed* instant is exact: the sim's "up" log line plus its first in-time command's
 //!    tick / rate (the latency CSV); `discovery_s` is from the first spawn to the last robot's.
 //! 2. **Window** ([`WINDOW_QUICK_S`] / [`WINDOW_FULL_S`], or `--segment-s`, per robot; the
-//!    bench measures one diagnostics period longer), after a settle second: `/proc` of every process sampled every [`SAMPLE_MS`] ms (CPU, RSS, threads; open
-//!    fds once, mid-window), the host's UDP datagram counters at both ends.
+//!    bench measures two diagnostics periods longer), after a settle second: `/proc` of every
+//!    process sampled every [`SAMPLE_MS`] ms (CPU, RSS, threads; open fds once, mid-window),
+//!    the host's UDP datagram counters at both ends.
 //! 3. **Stop**: the sims first (SIGINT: each prints its totals), then the controllers. Per
-//!    robot the window starts at its sim's first diagnostics sample after the window began:
-//!    stale ticks (held + fallback) and latency from the CSV rows from that tick on, overruns
-//!    from the sim's total minus that sample's.
+//!    robot the window starts at its sim's first diagnostics sample after the window began and
+//!    ends at its first sample a window of ticks later (both before the stop): stale ticks
+//!    (held + fallback) and latency from the CSV rows between those ticks, overruns from the
+//!    difference of the two samples.
 //!
 //! N **held** when every robot closed its loop and had 0 stale ticks and 0 overruns in the
 //! window. The run stops at the first N that did not hold (unless `--robots-all`). Results go
@@ -336,9 +338,11 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
         ..Samples::default()
     };
     let mut fds_taken = false;
-    // One diagnostics period longer: each robot's window starts at its sim's first sample
-    // after `window_from`, up to a second later, and still lasts `window_s`.
-    let window = Duration::from_secs_f64(window_s + 1.0);
+    // Two diagnostics periods longer: each robot's window starts at its sim's first sample
+    // after `window_from`, up to a second later, and ends at its first sample `window_s` of
+    // ticks after that, up to a second later again; so it lasts `window_s` and ends before
+    // the stop (see `robot_result`).
+    let window = Duration::from_secs_f64(window_s + 2.0);
     while window_from.elapsed() < window {
         check_interrupted()?;
         check_alive(&mut fleet)?;
@@ -371,7 +375,7 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
     let mut per_robot = Vec::with_capacity(n as usize);
     let mut latencies: Vec<u32> = Vec::new();
     for r in &fleet.robots {
-        let (res, lat) = robot_result(r, &diag_samples, window_from, t0);
+        let (res, lat) = robot_result(r, &diag_samples, (window_from, window_end), window_s, t0);
         latencies.extend(lat);
         per_robot.push(res);
     }
@@ -423,7 +427,8 @@ pub fn run_n(env: &mut Env, n: u32, window_s: f64, stagger_s: f64) -> anyhow::Re
 fn robot_result(
     r: &Robot,
     diag: &[DiagSample],
-    window_from: Instant,
+    (window_from, window_end): (Instant, Instant),
+    window_s: f64,
     t0: SystemTime,
 ) -> (RobotResult, Vec<u32>) {
     let log = r.sim.output();
@@ -438,9 +443,9 @@ fn robot_result(
         .zip(first_active)
         .map(|(up, k)| up + k as f64 / RATE_HZ);
     let round = |x: f64| (x * 1000.0).round() / 1000.0;
-    let baseline = diag
-        .iter()
-        .find(|d| d.sim == r.sim_name && d.at >= window_from);
+    let window_ticks = (window_s * RATE_HZ).round() as u64;
+    let (baseline, end) =
+        window_samples(diag, &r.sim_name, (window_from, window_end), window_ticks);
     let mut res = RobotResult {
         namespace: r.namespace.clone(),
         closed: first_active.is_some(),
@@ -450,7 +455,7 @@ fn robot_result(
         stale: 0,
         fallback: 0,
         overruns: 0,
-        exact: baseline.is_some() && totals.is_some(),
+        exact: end.is_some(),
         total_ticks: totals.map_or(0, |t| t.ticks),
     };
     let mut lat = Vec::new();
@@ -464,7 +469,11 @@ fn robot_result(
         res.overruns = totals.map_or(0, |t| t.overruns);
         return (res, lat);
     };
-    for t in ticks.iter().filter(|t| t.tick >= start_tick) {
+    let end_tick = end.map_or(u64::MAX, |e| e.ticks);
+    for t in ticks
+        .iter()
+        .filter(|t| t.tick >= start_tick && t.tick < end_tick)
+    {
         res.ticks += 1;
         match t.source {
             Source::Active => lat.extend(t.latency_us),
@@ -476,11 +485,32 @@ fn robot_result(
         }
     }
     res.overruns = match (totals, baseline) {
+        (_, Some(b)) if end.is_some() => end.map_or(0, |e| e.overruns.saturating_sub(b.overruns)),
         (Some(t), Some(b)) => t.overruns.saturating_sub(b.overruns),
         (Some(t), None) => t.overruns,
         (None, _) => 0,
     };
     (res, lat)
+}
+
+/// The diagnostics samples of `sim` that bound its window, in its own ticks: its first sample
+/// in `[from, end)` and its first one `window_ticks` later (else its last one before `end`).
+/// `end` is the stop: ticks after it are left out, since then 3N participants leave the domain
+/// at once, which is not the load of robots running side by side.
+fn window_samples<'a>(
+    diag: &'a [DiagSample],
+    sim: &str,
+    (from, end): (Instant, Instant),
+    window_ticks: u64,
+) -> (Option<&'a DiagSample>, Option<&'a DiagSample>) {
+    let own = || diag.iter().filter(|d| d.sim == sim && d.at < end);
+    let first = own().find(|d| d.at >= from);
+    let last = first.and_then(|b| {
+        own()
+            .find(|d| d.ticks >= b.ticks + window_ticks)
+            .or_else(|| own().rfind(|d| d.ticks > b.ticks))
+    });
+    (first, last)
 }
 
 /// The robots measurement as `cli` asks (`counts` from [`Cli::robot_counts`]).
@@ -572,6 +602,47 @@ mod tests {
         assert_eq!(day_diff(5.0, 4.0), -1.0);
         let t = UNIX_EPOCH + Duration::from_secs(3 * 86_400 + 3_600);
         assert_eq!(day_s(t), 3_600.0);
+    }
+
+    #[test]
+    fn a_window_is_bounded_by_its_own_samples_before_the_stop() {
+        let t0 = Instant::now();
+        let sample = |sim: &str, s: u64, ticks: u64| DiagSample {
+            at: t0 + Duration::from_secs(s),
+            sim: sim.into(),
+            applied: 1,
+            ticks,
+            overruns: s,
+            stale: 0,
+            fallback: 0,
+        };
+        // One sample a second at 30 Hz; another robot's samples interleaved.
+        let diag: Vec<DiagSample> = (0..10)
+            .flat_map(|s| [sample("robot1/sim", s, 30 * s), sample("robot2/sim", s, 5)])
+            .collect();
+        let at = |s| t0 + Duration::from_secs(s);
+        let ticks = |(a, b): (Option<&DiagSample>, Option<&DiagSample>)| {
+            (a.map(|d| d.ticks), b.map(|d| d.ticks))
+        };
+        // From the first sample at or after the start to the first one 90 ticks later.
+        let w = window_samples(&diag, "robot1/sim", (at(2), at(9)), 90);
+        assert_eq!(ticks(w), (Some(60), Some(150)));
+        // A window that does not fit before the stop ends at the last sample before it.
+        let w = window_samples(&diag, "robot1/sim", (at(2), at(6)), 150);
+        assert_eq!(ticks(w), (Some(60), Some(150)));
+        // No sample after the start: no window; one sample only: no end.
+        assert_eq!(
+            ticks(window_samples(&diag, "robot1/sim", (at(20), at(30)), 30)),
+            (None, None)
+        );
+        assert_eq!(
+            ticks(window_samples(&diag, "robot1/sim", (at(9), at(30)), 30)),
+            (Some(270), None)
+        );
+        assert_eq!(
+            ticks(window_samples(&diag, "robot3/sim", (at(0), at(9)), 30)),
+            (None, None)
+        );
     }
 
     #[test]
