@@ -2,6 +2,12 @@
 //! [`JointsState`] / [`JointsCommand`], matched by joint name. Pure: the node
 //! calls them per message.
 //!
+//! A state is decoded in place ([`JointStateView`], by the seed of
+//! [`state_seed`], within [`STATE_DECODE_LIMITS`]) and read from there, so
+//! answering one allocates nothing once warm. A state the bounded decoder
+//! refuses is rejected for what its oversized field would have earned after
+//! a full decode ([`overflow_reject`]).
+//!
 //! A controller's model has N joints. [`JointNames`] holds their names in the
 //! model's order: the scenario's (`[ankle, hip]` for the leg), the one given
 //! with `joint`, or — for a one-joint model without `joint` — the name of
@@ -10,7 +16,37 @@
 //! order by name, and the command names every joint in the model's order.
 
 use control::{match_names, Joints, JointsCommand, JointsState, NameMismatch, MAX_JOINTS};
+use msgs::seed::{DecodeLimits, JointStateSeed, JointStateView, Overflow, OverflowCell};
 use msgs::{JointState, Time};
+
+/// What one `/joint_states` sample may hold before it is refused undecoded:
+/// a state has one element per joint (at most [`MAX_JOINTS`]) per sequence;
+/// a frame_id longer than an instance can be is refused later, by the state
+/// guard, so the string bound is the view's capacity.
+pub const STATE_DECODE_LIMITS: DecodeLimits = DecodeLimits {
+    max_elements: 64,
+    max_string_bytes: msgs::seed::FRAME_ID_CAPACITY,
+};
+
+/// The seed the node decodes each state with; `overflow` says which bound a
+/// refused sample broke.
+pub fn state_seed(overflow: OverflowCell) -> JointStateSeed {
+    JointStateSeed {
+        limits: STATE_DECODE_LIMITS,
+        overflow,
+    }
+}
+
+/// Why a state the bounded decoder refused is not answered, by the bound it
+/// broke: what that field earns after a full decode. `None` for a frame_id
+/// too long to be an instance (the state guard's malformed frame_id).
+pub fn overflow_reject(o: Overflow) -> Option<StateReject> {
+    match o {
+        Overflow::FrameId => None,
+        Overflow::Sequence => Some(StateReject::BadLength),
+        Overflow::Name => Some(StateReject::WrongJoint),
+    }
+}
 
 /// Why an incoming state was not answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,63 +100,66 @@ impl JointNames {
     }
 }
 
-/// Read a state the sim publishes on `/joint_states` into the model's joint
-/// order (learning the names on the first valid one if they are not fixed).
+/// Read a state the sim publishes on `/joint_states`, decoded in place, into
+/// the model's joint order (learning the names on the first valid one if
+/// they are not fixed). Allocates nothing once the names are known.
 pub fn state_from_msg(
-    msg: &JointState,
+    msg: &JointStateView,
     model: &mut JointNames,
 ) -> Result<JointsState, StateReject> {
     let n = model.joints;
     if n == 0 || n > MAX_JOINTS {
         return Err(StateReject::BadLength);
     }
-    if msg.name.len() != n || msg.position.len() != n || msg.velocity.len() != n {
+    if msg.names_len() != n || msg.position.len() != n || msg.velocity.len() != n {
         return Err(StateReject::BadLength);
     }
+    // n <= MAX_JOINTS: the view holds every name and value.
+    let (names, position, velocity) = (
+        msg.names(),
+        msg.position.as_slice(),
+        msg.velocity.as_slice(),
+    );
     let slot = match &model.names {
-        Some(names) => match_names(&msg.name, names).map_err(|e| match e {
+        Some(model_names) => match_names(names, model_names).map_err(|e| match e {
             NameMismatch::Count { .. } => StateReject::BadLength,
             NameMismatch::Unknown { .. } => StateReject::WrongJoint,
         })?,
         // Learning: any names, each once, become the model's in this order.
-        None => match_names(&msg.name, &msg.name).map_err(|_| StateReject::WrongJoint)?,
+        None => match_names(names, names).map_err(|_| StateReject::WrongJoint)?,
     };
-    let finite = msg
-        .position
-        .iter()
-        .chain(&msg.velocity)
-        .all(|v| v.is_finite());
-    if !finite || !msg.header.stamp.is_valid() {
+    let finite = position.iter().chain(velocity).all(|v| v.is_finite());
+    if !finite || !msg.stamp.is_valid() {
         return Err(StateReject::NonFinite);
     }
     let mut position_rad = Joints::filled(n, 0.0).map_err(|_| StateReject::BadLength)?;
     let mut velocity_rad_s = position_rad;
     for k in 0..n {
-        position_rad[slot[k]] = msg.position[k];
-        velocity_rad_s[slot[k]] = msg.velocity[k];
+        position_rad[slot[k]] = position[k];
+        velocity_rad_s[slot[k]] = velocity[k];
     }
     if model.names.is_none() {
-        model.names = Some(msg.name.clone());
+        model.names = Some(names.iter().map(|n| n.as_str().to_owned()).collect());
     }
     Ok(JointsState {
-        stamp_s: msg.header.stamp.as_secs_f64(),
+        stamp_s: msg.stamp.as_secs_f64(),
         position_rad,
         velocity_rad_s,
     })
 }
 
-/// The `/joint_command` answering `state_msg` (same stamp) from `frame_id`:
+/// The `/joint_command` answering the state stamped `stamp` from `frame_id`:
 /// one entry per joint of `names` (the model's order), `effort = [τ…]` for a
 /// torque command, `velocity = [v…]` with `effort = [max τ…]` for the servo.
 pub fn command_msg(
-    state_msg: &JointState,
+    stamp: Time,
     frame_id: &str,
     names: &[String],
     cmd: &JointsCommand,
 ) -> JointState {
     let mut msg = JointState::default();
     msg.header.frame_id.push_str(frame_id);
-    set_command(&mut msg, state_msg.header.stamp, names, cmd);
+    set_command(&mut msg, stamp, names, cmd);
     msg
 }
 
@@ -155,7 +194,7 @@ mod tests {
     use super::*;
     use msgs::Header;
 
-    fn st(names: &[&str], p: &[f64], v: &[f64]) -> JointState {
+    fn st_msg(names: &[&str], p: &[f64], v: &[f64]) -> JointState {
         JointState {
             header: Header::new(
                 Time {
@@ -171,6 +210,17 @@ mod tests {
         }
     }
 
+    /// Decode a message as the node does.
+    fn view(m: &JointState) -> Result<JointStateView, Option<Overflow>> {
+        let seed = state_seed(OverflowCell::default());
+        let cell = seed.overflow.clone();
+        msgs::seed::decode_seeded(seed, &msgs::cdr::encode(m).unwrap()).map_err(|_| cell.take())
+    }
+
+    fn st(names: &[&str], p: &[f64], v: &[f64]) -> JointStateView {
+        view(&st_msg(names, p, v)).unwrap()
+    }
+
     #[test]
     fn a_reused_command_message_is_the_one_built_afresh() {
         let names: Vec<String> = vec!["ankle".into(), "hip".into()];
@@ -183,12 +233,14 @@ mod tests {
         };
         let mut reused = JointState::default();
         for (k, cmd) in [&torque, &motor, &torque, &motor].into_iter().enumerate() {
-            let mut m = st(&["ankle", "hip"], &[0.0, 0.0], &[0.0, 0.0]);
-            m.header.stamp.sec = k as i32;
+            let stamp = Time {
+                sec: k as i32,
+                nanosec: 0,
+            };
             let frame = crate::state_guard::command_frame_id("lqr", "sim#1");
             crate::state_guard::write_command_frame_id(&mut reused.header.frame_id, "lqr", "sim#1");
-            set_command(&mut reused, m.header.stamp, &names, cmd);
-            assert_eq!(reused, command_msg(&m, &frame, &names, cmd), "{k}");
+            set_command(&mut reused, stamp, &names, cmd);
+            assert_eq!(reused, command_msg(stamp, &frame, &names, cmd), "{k}");
         }
     }
 
@@ -204,8 +256,8 @@ mod tests {
         let torque = JointsCommand::Torque {
             torque_nm: Joints::one(-1.5),
         };
-        let c = command_msg(&m, "lqr", &names, &torque);
-        assert_eq!(c.header.stamp, m.header.stamp);
+        let c = command_msg(m.stamp, "lqr", &names, &torque);
+        assert_eq!(c.header.stamp, m.stamp);
         assert_eq!(c.header.frame_id, "lqr");
         assert_eq!(c.name, vec!["ankle".to_string()]);
         assert_eq!((c.effort.clone(), c.velocity.len()), (vec![-1.5], 0));
@@ -213,7 +265,7 @@ mod tests {
             velocity_rad_s: Joints::one(0.5),
             max_torque_nm: Joints::one(20.0),
         };
-        let c = command_msg(&m, "servo", &names, &motor);
+        let c = command_msg(m.stamp, "servo", &names, &motor);
         assert_eq!((c.velocity, c.effort), (vec![0.5], vec![20.0]));
         // Learned: another joint is refused from now on.
         let other = st(&["hip"], &[0.0], &[0.0]);
@@ -272,8 +324,40 @@ mod tests {
             state_from_msg(&st(&["hip"], &[0.0], &[0.0]), &mut fixed),
             Err(StateReject::WrongJoint)
         );
-        let mut m = st(&["ankle"], &[0.0], &[0.0]);
-        m.velocity.clear();
+        let m = st(&["ankle"], &[0.0], &[]);
         assert_eq!(state_from_msg(&m, &mut model), Err(StateReject::BadLength));
+    }
+
+    /// What a state over the decode limits is rejected for: what its field
+    /// earns when the whole message is read (a long name is not the
+    /// model's; a long joint list not its count; a long frame_id not an
+    /// instance: `state_guard`'s malformed).
+    #[test]
+    fn a_state_over_the_decode_limits_is_rejected_as_its_field_earns() {
+        let mut model = JointNames::fixed(&["ankle"]);
+        let long = "x".repeat(STATE_DECODE_LIMITS.max_string_bytes + 1);
+        let mut m = st_msg(&[&long], &[0.0], &[0.0]);
+        assert_eq!(
+            view(&m).unwrap_err().and_then(overflow_reject),
+            Some(StateReject::WrongJoint)
+        );
+        let n = STATE_DECODE_LIMITS.max_elements + 1;
+        m = st_msg(&vec!["ankle"; n], &vec![0.0; n], &vec![0.0; n]);
+        assert_eq!(
+            view(&m).unwrap_err().and_then(overflow_reject),
+            Some(StateReject::BadLength)
+        );
+        m = st_msg(&["ankle"], &[0.0], &[0.0]);
+        m.header.frame_id = long;
+        assert_eq!(view(&m).unwrap_err(), Some(Overflow::FrameId));
+        assert_eq!(overflow_reject(Overflow::FrameId), None);
+        assert!(crate::state_guard::MAX_INSTANCE_LEN < STATE_DECODE_LIMITS.max_string_bytes);
+        // Truncated CDR: undecodable, no bound broken.
+        let bytes = msgs::cdr::encode(&st_msg(&["ankle"], &[0.0], &[0.0])).unwrap();
+        let seed = state_seed(OverflowCell::default());
+        assert!(msgs::seed::decode_seeded(seed.clone(), &bytes[..bytes.len() - 3]).is_err());
+        assert_eq!(seed.overflow.take(), None);
+        // Within the limits, the same state is answered.
+        assert!(state_from_msg(&st(&["ankle"], &[0.1], &[0.0]), &mut model).is_ok());
     }
 }

@@ -15,11 +15,12 @@ use control::law::Controller;
 use control::{JointsState, ScenarioKind};
 use futures::StreamExt;
 
+use msgs::seed::{JointStateView, OverflowCell};
 use msgs::{qos, JointState, Reused, RosMessage, StringMsg};
 use ros2_client::{Name, NodeName, NodeOptions, Publisher};
 use tracing::{info, warn};
 
-use crate::adapter::{set_command, state_from_msg, JointNames};
+use crate::adapter::{overflow_reject, set_command, state_from_msg, state_seed, JointNames};
 use crate::config::{apply_parameter, build_design, declared, ControllerConfig};
 use crate::design::{row_major, Design};
 use crate::state_guard::{write_command_frame_id, Admit, StateGuard};
@@ -136,8 +137,9 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         JointState::type_name(),
         &qos::state(),
     )?;
+    // Each state is decoded in place, within bounds (`adapter::state_seed`).
     let states = node
-        .create_subscription::<JointState>(&t, Some(qos::state()))
+        .create_subscription::<JointStateView>(&t, Some(qos::state()))
         .context("/joint_states subscription")?;
     let t = topic(
         &mut node,
@@ -183,7 +185,9 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     ));
 
     smol::block_on(async {
-        let mut state_stream = std::pin::pin!(states.async_stream());
+        let overflow = OverflowCell::default();
+        let mut state_stream =
+            std::pin::pin!(states.async_stream_seed(state_seed(overflow.clone())));
         let mut active_stream = std::pin::pin!(active_sub.async_stream());
         let mut tick = smol::Timer::interval(Duration::from_millis(100)).fuse();
         loop {
@@ -193,8 +197,23 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     let msg = match s {
                         Ok((msg, _)) => msg,
                         Err(e) => {
-                            counters.rejected_states.fetch_add(1, Ordering::Relaxed);
-                            tracing::debug!("undecodable /joint_states sample: {e:?}");
+                            let Some(o) = overflow.take() else {
+                                counters.rejected_states.fetch_add(1, Ordering::Relaxed);
+                                tracing::debug!("undecodable /joint_states sample: {e:?}");
+                                continue;
+                            };
+                            // A state with a field over the decode limits: rejected as that
+                            // field would be after a full decode.
+                            counters.states.fetch_add(1, Ordering::Relaxed);
+                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
+                                match overflow_reject(o) {
+                                    None => warn!("state rejected (malformed frame_id): not answered"),
+                                    Some(r) => warn!(
+                                        "state rejected ({r:?}): joints over the decode limits ({o:?}) do not match the model's {:?}; not answered",
+                                        model.names()
+                                    ),
+                                }
+                            }
                             continue;
                         }
                     };
@@ -210,13 +229,13 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             }
                         }
                     }
-                    match guard.admit(&msg.header.frame_id, std::time::Instant::now()) {
+                    match guard.admit(msg.frame_id(), std::time::Instant::now()) {
                         Admit::Answer => {}
                         Admit::Follow { from } => {
                             model.forget_learned();
                             match from {
-                                None => info!("following sim instance '{}'", msg.header.frame_id),
-                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.header.frame_id),
+                                None => info!("following sim instance '{}'", msg.frame_id()),
+                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.frame_id()),
                             }
                         }
                         Admit::Refuse { first } => {
@@ -224,7 +243,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             if first {
                                 warn!(
                                     "another sim on this domain: refusing states of instance '{}' while following '{}'",
-                                    msg.header.frame_id,
+                                    msg.frame_id(),
                                     guard.followed().unwrap_or_default()
                                 );
                             }
@@ -243,7 +262,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
                                 warn!(
                                     "state rejected ({r:?}): joints {:?} do not match the model's {:?}; not answered",
-                                    msgs::param_table::truncate(&format!("{:?}", msg.name), 120),
+                                    msgs::param_table::truncate(&format!("{:?}", msg.names()), 120),
                                     model.names()
                                 );
                             }
@@ -255,8 +274,8 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                         Ok(cmd) => {
                             let names = model.names().unwrap_or_default();
                             let m = command.get_mut();
-                            write_command_frame_id(&mut m.header.frame_id, &name, &msg.header.frame_id);
-                            set_command(m, msg.header.stamp, names, &cmd);
+                            write_command_frame_id(&mut m.header.frame_id, &name, msg.frame_id());
+                            set_command(m, msg.stamp, names, &cmd);
                             if let Err(e) = commands.publish(command.share()) {
                                 warn!("publishing /joint_command failed: {e:?}");
                             } else {

@@ -1,14 +1,16 @@
-//! The controller's per-state wire work, counted by a global allocator on
-//! this thread: building and serializing the command allocates nothing once
-//! warm (the message is reused, [`set_command`]); decoding the state into an
-//! owned `sensor_msgs/JointState` (ros2-client's default decoder) does, and
-//! is counted and printed, not asserted.
+//! The controller's per-state wire work must not allocate once warm: a
+//! global allocator counts this thread's allocations around a whole step,
+//! from the state's CDR bytes to the command's — the state decoded in place
+//! by the node's seed ([`state_seed`]) and read into the model's order
+//! ([`state_from_msg`]), the law, the reused command message updated
+//! ([`set_command`]) and serialized as its writer serializes it — for one
+//! joint and two.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use control::{Joints, JointsCommand};
-use controller_node::adapter::{set_command, state_from_msg, JointNames};
+use controller_node::adapter::{set_command, state_from_msg, state_seed, JointNames};
 use controller_node::state_guard::write_command_frame_id;
 use msgs::{Header, JointState, Reused, Time};
 
@@ -60,12 +62,13 @@ fn per_state(joints: &[&str]) {
     let mut command = Reused::new(JointState::default());
     let mut bytes = Vec::new();
     let mut state_bytes = Vec::new();
-    let (mut decode, mut build) = (0, 0);
+    let seed = state_seed(Default::default());
+    let mut total = 0;
     for k in 0..105u32 {
         state.header.stamp = Time { sec: 1, nanosec: k };
         msgs::cdr::encode_into(&state, &mut state_bytes).unwrap();
-        let (msg, d) = allocations(|| msgs::cdr::decode::<JointState>(&state_bytes).unwrap());
-        let ((), b) = allocations(|| {
+        let ((), a) = allocations(|| {
+            let msg = msgs::seed::decode_seeded(seed.clone(), &state_bytes).expect("decodes");
             let s = state_from_msg(&msg, &mut model).expect("a valid state");
             let mut torque_nm = Joints::filled(n, 0.0).unwrap();
             for i in 0..n {
@@ -73,31 +76,27 @@ fn per_state(joints: &[&str]) {
             }
             let cmd = JointsCommand::Torque { torque_nm };
             let m = command.get_mut();
-            write_command_frame_id(&mut m.header.frame_id, "lqr", &msg.header.frame_id);
-            set_command(m, msg.header.stamp, model.names().unwrap(), &cmd);
+            write_command_frame_id(&mut m.header.frame_id, "lqr", msg.frame_id());
+            set_command(m, msg.stamp, model.names().unwrap(), &cmd);
             let published = command.share();
             msgs::cdr::encode_into(&published, &mut bytes).unwrap();
         });
         // The first five warm the buffers.
         if k >= 5 {
-            decode += d;
-            build += b;
+            total += a;
         }
     }
     let sent: JointState = msgs::cdr::decode(&bytes).unwrap();
     assert_eq!(sent.header.frame_id, format!("lqr@{INSTANCE}"));
     assert_eq!(sent.effort, vec![-0.3; n], "u = -30 q");
-    eprintln!(
-        "controller, {n} joint(s), per state: decoding the state {:.1} allocations, \
-         reading it and building + serializing the command {:.1}",
-        decode as f64 / 100.0,
-        build as f64 / 100.0
+    assert_eq!(
+        total, 0,
+        "allocations answering 100 states of {n} joint(s), decode to serialized command"
     );
-    assert_eq!(build, 0, "allocations building 100 commands");
 }
 
 #[test]
-fn the_controllers_wire_work_per_state_is_counted() {
+fn a_warm_state_to_command_step_allocates_nothing() {
     per_state(&["ankle"]);
     per_state(&["ankle", "hip"]);
 }

@@ -2,10 +2,16 @@
 
 use control::law::Law;
 use control::ScenarioKind;
-use controller_node::adapter::{command_msg, state_from_msg, JointNames};
+use controller_node::adapter::{command_msg, state_from_msg, state_seed, JointNames};
 use controller_node::config::{apply_parameter, build_design, Cli, ControllerConfig};
 use msgs::{Header, JointState, Time};
 use ros2_client::ParameterValue;
+
+/// The state as the node decodes it off the wire.
+fn on_the_wire(msg: &JointState) -> msgs::seed::JointStateView {
+    let bytes = msgs::cdr::encode(msg).unwrap();
+    msgs::seed::decode_seeded(state_seed(Default::default()), &bytes).unwrap()
+}
 
 fn yaml(text: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!(
@@ -45,9 +51,14 @@ fn params_file_then_flags_then_a_state_answered_with_the_same_stamp() {
         0.0,
     );
     let mut model = JointNames::fixed(&["ankle"]);
-    let state = state_from_msg(&msg, &mut model).unwrap();
+    let state = state_from_msg(&on_the_wire(&msg), &mut model).unwrap();
     let names = model.names().unwrap();
-    let cmd = command_msg(&msg, &cfg.name, names, &law.update_joints(&state).unwrap());
+    let cmd = command_msg(
+        msg.header.stamp,
+        &cfg.name,
+        names,
+        &law.update_joints(&state).unwrap(),
+    );
     assert_eq!(cmd.header.stamp, msg.header.stamp);
     assert_eq!(cmd.header.frame_id, "stiff");
     // u = −K·(x − [target, 0]) = −(500·0.1 + 40·(−0.5)) = −30.
@@ -123,10 +134,10 @@ fn a_leg_controller_answers_both_joints_by_name() {
         msg.position = vec![-0.02, 0.01];
         msg.velocity = vec![0.0, 0.0];
         msg.effort = vec![0.0, 0.0];
-        let state = state_from_msg(&msg, &mut model).unwrap();
+        let state = state_from_msg(&on_the_wire(&msg), &mut model).unwrap();
         assert_eq!(state.position_rad.as_slice(), [0.01, -0.02]);
         let cmd = command_msg(
-            &msg,
+            msg.header.stamp,
             "x",
             model.names().unwrap(),
             &c.update_joints(&state).unwrap(),

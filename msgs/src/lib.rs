@@ -11,7 +11,8 @@
 //!   schema exactly as `ros2 bag record` writes it.
 //! * Topic names ([`topics`]), joint names ([`joints`]), QoS profiles ([`qos`]), a
 //!   `ROS_DOMAIN_ID`-honouring context helper ([`ros_context`]), exact sim-time ↔ stamp
-//!   conversion ([`time`]), CDR helpers ([`cdr`]), a message published every tick without being
+//!   conversion ([`time`]), CDR helpers ([`cdr`]) and bounded in-place decoding ([`seed`]: a
+//!   `sensor_msgs/JointState` into a fixed-size view, the nodes' hot-path decoder), a message published every tick without being
 //!   rebuilt ([`Reused`]), the ROS 2 params-file reader ([`params`]),
 //!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
 //!   ([`scenario`]) and design-model choice ([`design_model`]), the `/diagnostics` key
@@ -34,6 +35,7 @@ pub mod qos;
 pub mod reused;
 pub mod ros_args;
 pub mod scenario;
+pub mod seed;
 pub mod time;
 pub mod types;
 

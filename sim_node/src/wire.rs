@@ -17,8 +17,8 @@ mod command;
 mod decode;
 mod state;
 
-pub use command::{Command, CommandFields, CommandSeed, FRAME_ID_CAPACITY};
-pub use decode::{DecodeLimits, Overflow, OverflowCell, WrenchStampedSeed};
+pub use command::{Command, CommandFields, CommandSeed};
+pub use decode::{DecodeLimits, Overflow, OverflowCell, OverflowReject, WrenchStampedSeed};
 pub use state::{state_message, state_stamp, update_state};
 
 use control::{Joints, JointsCommand, NameMismatch};
@@ -39,8 +39,12 @@ pub const DECODE_LIMITS: DecodeLimits = DecodeLimits {
     max_string_bytes: 256,
 };
 
-// A command's frame_id is held in place ([`Command`]), so the bound is its capacity at most.
-const _: () = assert!(DECODE_LIMITS.max_string_bytes <= FRAME_ID_CAPACITY);
+// A command's frame_id and names are held in place ([`Command`]), so the bound is their
+// capacity at most.
+const _: () = assert!(
+    DECODE_LIMITS.max_string_bytes <= msgs::seed::FRAME_ID_CAPACITY
+        && DECODE_LIMITS.max_string_bytes <= msgs::seed::NAME_CAPACITY
+);
 
 /// Separates the controller name from the sim instance in a command's frame_id.
 pub const INSTANCE_SEPARATOR: char = '@';
@@ -248,7 +252,6 @@ mod tests {
         let bytes = msgs::cdr::encode(m).unwrap();
         let seed = CommandSeed {
             limits: DECODE_LIMITS,
-            joints,
             overflow: OverflowCell::default(),
         };
         let (decoded, _) = ser::deserialize_from_cdr_with_decoder_and_rep_id(

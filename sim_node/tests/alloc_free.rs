@@ -72,10 +72,9 @@ fn allocations<R>(f: impl FnOnce() -> R) -> (R, usize) {
     (r, ALLOCS.with(Cell::get) - before)
 }
 
-fn seed(joints: &'static [&'static str]) -> CommandSeed {
+fn seed() -> CommandSeed {
     CommandSeed {
         limits: wire::DECODE_LIMITS,
-        joints,
         overflow: OverflowCell::default(),
     }
 }
@@ -145,7 +144,7 @@ impl WireIo {
     fn new(joints: &'static [&'static str]) -> Self {
         Self {
             joints,
-            seed: seed(joints),
+            seed: seed(),
             state: Reused::new(wire::state_message(INSTANCE, joints)),
             state_bytes: Vec::new(),
             clock_bytes: Vec::new(),
@@ -277,7 +276,7 @@ fn rejecting_a_decoded_command_allocates_nothing() {
     const JOINTS: &[&str] = &["ankle"];
     let mut sender = Sender::new("pd", JOINTS);
     let mut wrong = Sender::new("pd", &["hip"]);
-    let s = seed(JOINTS);
+    let s = seed();
     let check = |bytes: &[u8]| {
         wire::validate_command(&decode(s.clone(), bytes), JOINTS, LIMITS, ORIGIN).map(|_| ())
     };
@@ -339,7 +338,7 @@ fn what_dds_allocates_per_sample_is_counted() {
         .create_subscription(&topic, Some(msgs::qos::command_reader()))
         .unwrap();
     let mut msg = Reused::new(Sender::new("pd", JOINTS).msg);
-    let s = seed(JOINTS);
+    let s = seed();
 
     // One sample written and taken; None if it did not arrive within `wait`.
     let mut round = |k: u32, counts: &mut [usize; 3], wait: Duration| -> Option<Command> {

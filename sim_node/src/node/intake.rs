@@ -30,7 +30,7 @@ use super::sources::Episode;
 use super::{wall_now_ns, Sim};
 use crate::stats::{inc, Reject};
 use crate::supervisor::{Offer, Supervisor};
-use crate::wire::{self, Command, CommandFields, CommandSeed, OverflowCell, WrenchStampedSeed};
+use crate::wire::{self, Command, CommandSeed, OverflowCell, OverflowReject, WrenchStampedSeed};
 
 /// The async stream of `/joint_command` samples.
 pub(super) trait CommandStream:
@@ -46,8 +46,6 @@ impl<T> CommandStream for T where
 /// bound a refused sample broke.
 #[derive(Clone, Debug)]
 pub(super) struct Seeds {
-    /// The sim's joints, which a command's names are matched against.
-    joints: &'static [&'static str],
     command: OverflowCell,
     impulse: OverflowCell,
     commands_refused: RefusedTotal,
@@ -78,9 +76,8 @@ impl RefusedTotal {
 }
 
 impl Seeds {
-    pub(super) fn new(joints: &'static [&'static str]) -> Self {
+    pub(super) fn new() -> Self {
         Self {
-            joints,
             command: OverflowCell::default(),
             impulse: OverflowCell::default(),
             commands_refused: RefusedTotal::default(),
@@ -91,7 +88,6 @@ impl Seeds {
     pub(super) fn command(&self) -> CommandSeed {
         CommandSeed {
             limits: wire::DECODE_LIMITS,
-            joints: self.joints,
             overflow: self.command.clone(),
         }
     }

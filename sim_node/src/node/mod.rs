@@ -232,7 +232,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         log: Vec::with_capacity(log_capacity),
         period,
         last_watchdog: None,
-        seeds: intake::Seeds::new(joints),
+        seeds: intake::Seeds::new(),
         state_msg,
     };
     info!(
