@@ -19,6 +19,9 @@ use control::{match_names, Joints, JointsCommand, JointsState, NameMismatch, MAX
 use msgs::seed::{DecodeLimits, JointStateSeed, JointStateView, Overflow, OverflowCell};
 use msgs::{JointState, Time};
 
+// A frame_id the decoder refuses cannot be an instance either.
+const _: () = assert!(crate::state_guard::MAX_INSTANCE_LEN < STATE_DECODE_LIMITS.max_string_bytes);
+
 /// What one `/joint_states` sample may hold before it is refused undecoded:
 /// a state has one element per joint (at most [`MAX_JOINTS`]) per sequence;
 /// a frame_id longer than an instance can be is refused later, by the state
@@ -351,7 +354,6 @@ mod tests {
         m.header.frame_id = long;
         assert_eq!(view(&m).unwrap_err(), Some(Overflow::FrameId));
         assert_eq!(overflow_reject(Overflow::FrameId), None);
-        assert!(crate::state_guard::MAX_INSTANCE_LEN < STATE_DECODE_LIMITS.max_string_bytes);
         // Truncated CDR: undecodable, no bound broken.
         let bytes = msgs::cdr::encode(&st_msg(&["ankle"], &[0.0], &[0.0])).unwrap();
         let seed = state_seed(OverflowCell::default());
