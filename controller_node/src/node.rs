@@ -13,7 +13,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 use control::law::Controller;
 use control::{JointsState, ScenarioKind};
-use futures::StreamExt;
+use futures::{FutureExt, StreamExt};
 
 use msgs::seed::{JointStateView, OverflowCell};
 use msgs::{qos, JointState, Reused, RosMessage, StringMsg};
@@ -50,10 +50,16 @@ struct Counters {
 
 /// Run the controller until SIGINT/SIGTERM.
 pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
-    let shutdown = Arc::new(AtomicBool::new(false));
+    // SIGINT/SIGTERM write to a socket the loop waits on beside its topics, so
+    // it stops at once without a periodic timer: a registered async-io timer
+    // costs an allocation at every turn of the reactor (its timer map is
+    // split per turn), that is per state.
+    let (signal_rx, signal_tx) = std::os::unix::net::UnixStream::pair().context("signal socket")?;
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
+        let tx = signal_tx.try_clone().context("signal socket")?;
+        signal_hook::low_level::pipe::register(sig, tx).context("signal handler")?;
     }
+    let signals = smol::Async::new(signal_rx).context("signal socket")?;
     let design = cfg.design();
     let mut controller = build_design(cfg.law, &design).context("building the law")?;
     let k_now = controller.gain_matrix().map(row_major).unwrap_or_else(|| {
@@ -189,7 +195,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         let mut state_stream =
             std::pin::pin!(states.async_stream_seed(state_seed(overflow.clone())));
         let mut active_stream = std::pin::pin!(active_sub.async_stream());
-        let mut tick = smol::Timer::interval(Duration::from_millis(100)).fuse();
+        let mut stop = std::pin::pin!(signals.readable().fuse());
         loop {
             futures::select_biased! {
                 s = state_stream.next() => {
@@ -304,11 +310,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                         is_active = now_active;
                     }
                 }
-                _ = tick.next() => {
-                    if shutdown.load(Ordering::Relaxed) {
-                        break;
-                    }
-                }
+                _ = stop => break,
             }
         }
     });
