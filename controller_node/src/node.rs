@@ -13,13 +13,14 @@ use std::time::Duration;
 use anyhow::Context as _;
 use control::law::Controller;
 use control::{JointsState, ScenarioKind};
-use futures::StreamExt;
+use futures::{FutureExt, StreamExt};
 
+use msgs::seed::{JointStateView, OverflowCell};
 use msgs::{qos, JointState, Reused, RosMessage, StringMsg};
 use ros2_client::{Name, NodeName, NodeOptions, Publisher};
 use tracing::{info, warn};
 
-use crate::adapter::{set_command, state_from_msg, JointNames};
+use crate::adapter::{overflow_reject, set_command, state_from_msg, state_seed, JointNames};
 use crate::config::{apply_parameter, build_design, declared, ControllerConfig};
 use crate::design::{row_major, Design};
 use crate::state_guard::{write_command_frame_id, Admit, StateGuard};
@@ -49,10 +50,16 @@ struct Counters {
 
 /// Run the controller until SIGINT/SIGTERM.
 pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
-    let shutdown = Arc::new(AtomicBool::new(false));
+    // SIGINT/SIGTERM write to a socket the loop waits on beside its topics, so
+    // it stops at once without a periodic timer: a registered async-io timer
+    // costs an allocation at every turn of the reactor (its timer map is
+    // split per turn), that is per state.
+    let (signal_rx, signal_tx) = std::os::unix::net::UnixStream::pair().context("signal socket")?;
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&shutdown)).context("signal handler")?;
+        let tx = signal_tx.try_clone().context("signal socket")?;
+        signal_hook::low_level::pipe::register(sig, tx).context("signal handler")?;
     }
+    let signals = smol::Async::new(signal_rx).context("signal socket")?;
     let design = cfg.design();
     let mut controller = build_design(cfg.law, &design).context("building the law")?;
     let k_now = controller.gain_matrix().map(row_major).unwrap_or_else(|| {
@@ -136,8 +143,9 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         JointState::type_name(),
         &qos::state(),
     )?;
+    // Each state is decoded in place, within bounds (`adapter::state_seed`).
     let states = node
-        .create_subscription::<JointState>(&t, Some(qos::state()))
+        .create_subscription::<JointStateView>(&t, Some(qos::state()))
         .context("/joint_states subscription")?;
     let t = topic(
         &mut node,
@@ -183,9 +191,11 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     ));
 
     smol::block_on(async {
-        let mut state_stream = std::pin::pin!(states.async_stream());
+        let overflow = OverflowCell::default();
+        let mut state_stream =
+            std::pin::pin!(states.async_stream_seed(state_seed(overflow.clone())));
         let mut active_stream = std::pin::pin!(active_sub.async_stream());
-        let mut tick = smol::Timer::interval(Duration::from_millis(100)).fuse();
+        let mut stop = std::pin::pin!(signals.readable().fuse());
         loop {
             futures::select_biased! {
                 s = state_stream.next() => {
@@ -193,8 +203,23 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                     let msg = match s {
                         Ok((msg, _)) => msg,
                         Err(e) => {
-                            counters.rejected_states.fetch_add(1, Ordering::Relaxed);
-                            tracing::debug!("undecodable /joint_states sample: {e:?}");
+                            let Some(o) = overflow.take() else {
+                                counters.rejected_states.fetch_add(1, Ordering::Relaxed);
+                                tracing::debug!("undecodable /joint_states sample: {e:?}");
+                                continue;
+                            };
+                            // A state with a field over the decode limits: rejected as that
+                            // field would be after a full decode.
+                            counters.states.fetch_add(1, Ordering::Relaxed);
+                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
+                                match overflow_reject(o) {
+                                    None => warn!("state rejected (malformed frame_id): not answered"),
+                                    Some(r) => warn!(
+                                        "state rejected ({r:?}): joints over the decode limits ({o:?}) do not match the model's {:?}; not answered",
+                                        model.names()
+                                    ),
+                                }
+                            }
                             continue;
                         }
                     };
@@ -210,13 +235,13 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             }
                         }
                     }
-                    match guard.admit(&msg.header.frame_id, std::time::Instant::now()) {
+                    match guard.admit(msg.frame_id(), std::time::Instant::now()) {
                         Admit::Answer => {}
                         Admit::Follow { from } => {
                             model.forget_learned();
                             match from {
-                                None => info!("following sim instance '{}'", msg.header.frame_id),
-                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.header.frame_id),
+                                None => info!("following sim instance '{}'", msg.frame_id()),
+                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.frame_id()),
                             }
                         }
                         Admit::Refuse { first } => {
@@ -224,7 +249,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             if first {
                                 warn!(
                                     "another sim on this domain: refusing states of instance '{}' while following '{}'",
-                                    msg.header.frame_id,
+                                    msg.frame_id(),
                                     guard.followed().unwrap_or_default()
                                 );
                             }
@@ -243,7 +268,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                             if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
                                 warn!(
                                     "state rejected ({r:?}): joints {:?} do not match the model's {:?}; not answered",
-                                    msgs::param_table::truncate(&format!("{:?}", msg.name), 120),
+                                    msgs::param_table::truncate(&format!("{:?}", msg.names()), 120),
                                     model.names()
                                 );
                             }
@@ -255,8 +280,8 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                         Ok(cmd) => {
                             let names = model.names().unwrap_or_default();
                             let m = command.get_mut();
-                            write_command_frame_id(&mut m.header.frame_id, &name, &msg.header.frame_id);
-                            set_command(m, msg.header.stamp, names, &cmd);
+                            write_command_frame_id(&mut m.header.frame_id, &name, msg.frame_id());
+                            set_command(m, msg.stamp, names, &cmd);
                             if let Err(e) = commands.publish(command.share()) {
                                 warn!("publishing /joint_command failed: {e:?}");
                             } else {
@@ -285,11 +310,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                         is_active = now_active;
                     }
                 }
-                _ = tick.next() => {
-                    if shutdown.load(Ordering::Relaxed) {
-                        break;
-                    }
-                }
+                _ = stop => break,
             }
         }
     });
