@@ -9,18 +9,25 @@
 //! * anything that decodes re-encodes to bytes that decode to the same bytes
 //!   again (encode ∘ decode is idempotent after one round: compared as bytes,
 //!   so NaN payloads are fine);
+//! * the bounded in-place decoders of the hot path (`msgs::seed`, with the
+//!   sim's and the controller's limits) never panic either;
 //! * whatever `sim_node::wire::validate_command` / `validate_impulse` accept is
-//!   finite and within the limits; whatever the controller's
-//!   `state_from_msg` accepts is finite.
+//!   finite and within the limits, for a whole `JointState` and for a command
+//!   decoded in place alike; whatever the controller's `state_from_msg`
+//!   accepts of a state decoded in place is finite.
 #![no_main]
 
 use control::{JointsCommand, ScenarioKind};
-use controller_node::adapter::{state_from_msg, JointNames};
+use controller_node::adapter::{state_from_msg, state_seed, JointNames};
 use libfuzzer_sys::fuzz_target;
 use msgs::cdr::{decode, encode};
+use msgs::seed::{decode_seeded, OverflowCell};
 use msgs::*;
 use serde::{de::DeserializeOwned, Serialize};
-use sim_node::wire::{validate_command, validate_impulse, Limits, Origin, MAX_SOURCE_LEN};
+use sim_node::wire::{
+    validate_command, validate_impulse, CommandFields, CommandSeed, Limits, Origin, DECODE_LIMITS,
+    MAX_SOURCE_LEN,
+};
 
 const LIMITS: Limits = Limits {
     max_torque_nm: 1000.0,
@@ -49,14 +56,14 @@ fn within(v: &[f64], max: f64) -> bool {
     v.iter().all(|x| x.is_finite() && x.abs() <= max)
 }
 
-fn check_command(js: &JointState) {
+/// What `validate_command` accepts is a well-formed command for the joints.
+fn check_command<C: CommandFields + ?Sized>(cmd: &C) {
     for kind in ScenarioKind::ALL {
         let joints = kind.joint_names();
-        if let Ok(c) = validate_command(js, joints, LIMITS, ORIGIN) {
+        if let Ok(c) = validate_command(cmd, joints, LIMITS, ORIGIN) {
             assert!(!c.source.is_empty() && c.source.len() <= MAX_SOURCE_LEN);
             assert!(!c.source.chars().any(char::is_control));
-            assert_eq!(js.name.len(), joints.len());
-            assert!(joints.iter().all(|j| js.name.iter().any(|n| n == j)));
+            assert!(cmd.slots(joints).is_ok());
             match c.actuation {
                 JointsCommand::Torque { torque_nm } => {
                     assert_eq!(torque_nm.len(), joints.len());
@@ -72,18 +79,34 @@ fn check_command(js: &JointState) {
                 }
             }
         }
-        let mut model = JointNames::fixed(joints);
-        if let Ok(s) = state_from_msg(js, &mut model) {
-            assert!(
-                s.position_rad.is_finite() && s.velocity_rad_s.is_finite() && s.stamp_s.is_finite()
-            );
-        }
     }
-    let mut learned = JointNames::learned(1);
-    if let Ok(s) = state_from_msg(js, &mut learned) {
-        assert!(
-            s.position_rad.is_finite() && s.velocity_rad_s.is_finite() && s.stamp_s.is_finite()
-        );
+}
+
+/// The sim's in-place command decode and the controller's in-place state
+/// decode, as the nodes run them, then their validation.
+fn check_seeded(data: &[u8]) {
+    let seed = CommandSeed {
+        limits: DECODE_LIMITS,
+        overflow: OverflowCell::default(),
+    };
+    if let Ok(view) = decode_seeded(seed, data) {
+        check_command(&view);
+    }
+    if let Ok(view) = decode_seeded(state_seed(OverflowCell::default()), data) {
+        let mut models: Vec<JointNames> = ScenarioKind::ALL
+            .iter()
+            .map(|k| JointNames::fixed(k.joint_names()))
+            .collect();
+        models.push(JointNames::learned(1));
+        for model in &mut models {
+            if let Ok(s) = state_from_msg(&view, model) {
+                assert!(
+                    s.position_rad.is_finite()
+                        && s.velocity_rad_s.is_finite()
+                        && s.stamp_s.is_finite()
+                );
+            }
+        }
     }
 }
 
@@ -109,6 +132,7 @@ fuzz_target!(|data: &[u8]| {
     if let Some(js) = roundtrip::<JointState>(data) {
         check_command(&js);
     }
+    check_seeded(data);
     if let Some(w) = roundtrip::<WrenchStamped>(data) {
         check_impulse(&w);
     }
