@@ -4,7 +4,7 @@
 //! Samples are decoded on the tick thread: RustDDS's event loop only stores
 //! a received payload in the reader's cache, and the seed runs over those
 //! bytes inside `take_seed` and the stream's `poll_next`, both called here
-//! (the stream under `smol::block_on`, on this thread). So they are decoded
+//! (the stream polled on this thread, see [`super::park`]). So they are decoded
 //! with the bounded seeds of [`wire`]: a sample over [`wire::DECODE_LIMITS`]
 //! costs a few elements' decoding, is counted under the reason its oversized
 //! field earns, and never allocates its full size; a command is decoded in
@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use futures::{future::Either, StreamExt};
+use futures::StreamExt;
 use ros2_client::Subscription;
 use tracing::{error, info};
 
@@ -26,20 +26,45 @@ use sim_loop::Waited;
 
 use super::endpoints::publish_state;
 use super::io::NodeIo;
+use super::park::Parker;
 use super::sources::Episode;
 use super::{wall_now_ns, Sim};
 use crate::stats::{inc, Reject};
 use crate::supervisor::{Offer, Supervisor};
 use crate::wire::{self, Command, CommandSeed, OverflowCell, OverflowReject, WrenchStampedSeed};
 
-/// The async stream of `/joint_command` samples.
-pub(super) trait CommandStream:
-    futures::Stream<Item = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>> + Unpin
-{
+/// One `/joint_command` sample as the stream yields it.
+type CommandSample = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>;
+
+/// What a wait for the next `/joint_command` sample ended with.
+pub(super) enum Next {
+    Sample(CommandSample),
+    /// The subscription is gone.
+    Ended,
+    Timeout,
 }
-impl<T> CommandStream for T where
-    T: futures::Stream<Item = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>> + Unpin
-{
+
+/// The `/joint_command` samples, waited for on the tick thread.
+pub(super) trait CommandStream {
+    /// The next sample, or [`Next::Timeout`] once `deadline` passes.
+    fn next_until(&mut self, deadline: Instant) -> Next;
+}
+
+/// A sample stream polled on the thread that built it, which parks in
+/// between ([`Parker`]).
+struct Parked<S> {
+    stream: S,
+    parker: Parker,
+}
+
+impl<S: futures::Stream<Item = CommandSample> + Unpin> CommandStream for Parked<S> {
+    fn next_until(&mut self, deadline: Instant) -> Next {
+        match self.parker.poll_until(&mut self.stream.next(), deadline) {
+            Some(Some(s)) => Next::Sample(s),
+            Some(None) => Next::Ended,
+            None => Next::Timeout,
+        }
+    }
 }
 
 /// The seeds the tick loop decodes its samples with; the cells say which
@@ -100,12 +125,16 @@ impl Seeds {
     }
 }
 
-/// The `/joint_command` stream of the tick loop, decoded within bounds.
+/// The `/joint_command` stream of the tick loop, decoded within bounds;
+/// only the calling thread may wait on it.
 pub(super) fn command_stream<'a>(
     commands: &'a Subscription<Command>,
     seeds: &Seeds,
 ) -> impl CommandStream + 'a {
-    Box::pin(commands.async_stream_seed(seeds.command()))
+    Parked {
+        stream: Box::pin(commands.async_stream_seed(seeds.command())),
+        parker: Parker::for_this_thread(),
+    }
 }
 
 impl<S: CommandStream> NodeIo<'_, S> {
@@ -158,18 +187,14 @@ impl<S: CommandStream> NodeIo<'_, S> {
             if let Some(r) = next_retry {
                 wake = wake.min(r);
             }
-            let got = smol::block_on(futures::future::select(
-                self.stream.next(),
-                smol::Timer::at(wake),
-            ));
-            match got {
-                Either::Left((Some(Ok((msg, _info))), _)) => self.handle_command(sup, &msg),
-                Either::Left((Some(Err(e)), _)) => {
+            match self.stream.next_until(wake) {
+                Next::Sample(Ok((msg, _info))) => self.handle_command(sup, &msg),
+                Next::Sample(Err(e)) => {
                     self.reject_undecodable_command();
                     tracing::debug!("undecodable /joint_command sample: {e:?}");
                 }
-                Either::Left((None, _)) => return Waited::Timeout,
-                Either::Right(_) => {
+                Next::Ended => return Waited::Timeout,
+                Next::Timeout => {
                     if let (Some(r), Some(at)) = (retry, next_retry) {
                         if Instant::now() >= at {
                             // The latency still counts from the first publish.

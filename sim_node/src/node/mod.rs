@@ -19,6 +19,7 @@ mod io;
 mod latency_log;
 mod lockstep;
 mod params;
+mod park;
 mod realtime;
 mod services;
 mod sources;
@@ -406,8 +407,7 @@ impl Sim {
             warn!("could not set the tick thread's timer slack: {e}");
         }
         let spin = Duration::from_micros(self.cfg.busy_wait_us);
-        let stream = intake::command_stream(commands, &self.seeds);
-        let mut stream = std::pin::pin!(stream);
+        let mut stream = intake::command_stream(commands, &self.seeds);
         let mut paused = false;
         match self.cfg.mode {
             Mode::Realtime => self.run_realtime(ctl, commands, &mut stream, &mut paused, spin),
