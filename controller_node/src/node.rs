@@ -2,50 +2,76 @@
 //! state with one `/joint_command` (hot standby: always, active or not), and
 //! follow `/active_controller` to run the law's activate/deactivate hooks.
 //!
+//! The answering is [`Step`]'s. It runs on the DDS participant's receive
+//! thread, from the `/joint_states` reader's data-available listener, as each
+//! state lands in the reader's cache; the node's own thread follows
+//! `/active_controller` and the stop signal, and locks the same step for the
+//! hooks. Since the receive thread also processes the acknowledgements of
+//! `/joint_command`, the command writer never waits for room in its reliable
+//! window (`WhenFull::Fail`): a command that does not fit is dropped and
+//! counted.
+//!
 //! Reconfiguration (a parameter set) builds and configures the new law on the
-//! parameter-service thread; the loop only swaps a ready `Box<dyn Controller>`
-//! at the next state, so `update` stays allocation-free and never waits.
+//! parameter-service thread and offers it through [`PendingLaw`]; the step
+//! swaps it in at the next state, so `update` stays allocation-free and never
+//! waits.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use control::law::Controller;
-use control::{JointsState, ScenarioKind};
+use control::ScenarioKind;
 use futures::{FutureExt, StreamExt};
 
-use msgs::seed::{JointStateView, OverflowCell};
+use msgs::seed::{JointStateSeed, JointStateView, OverflowCell};
 use msgs::{qos, JointState, Reused, RosMessage, StringMsg};
-use ros2_client::{Name, NodeName, NodeOptions, Publisher};
-use tracing::{info, warn};
+use ros2_client::qos::WhenFull;
+use ros2_client::{Name, NodeName, NodeOptions, Publisher, Subscription, WriteError};
+use tracing::info;
 
-use crate::adapter::{overflow_reject, set_command, state_from_msg, state_seed, JointNames};
+use crate::adapter::{state_seed, JointNames};
 use crate::config::{apply_parameter, build_design, declared, ControllerConfig};
 use crate::design::{row_major, Design};
-use crate::state_guard::{write_command_frame_id, Admit, StateGuard};
-
-/// A reconfigured law waiting to be swapped in.
-#[derive(Default)]
-struct Pending {
-    controller: Option<Box<dyn Controller>>,
-}
+use crate::step::{PendingLaw, PublishError, Step};
 
 struct Shared {
     params: Mutex<Design>,
-    pending: Mutex<Pending>,
-    has_pending: AtomicBool,
+    pending: Arc<PendingLaw>,
     started: AtomicBool,
 }
 
-#[derive(Default)]
-struct Counters {
-    states: AtomicU64,
-    commands: AtomicU64,
-    rejected_states: AtomicU64,
-    /// States of another sim instance while the followed one is alive.
-    refused_states: AtomicU64,
-    law_errors: AtomicU64,
+/// What answers the states: the step, and the reader and writer it answers
+/// through.
+struct Answerer {
+    step: Mutex<Step>,
+    seed: JointStateSeed,
+    states: Subscription<JointStateView>,
+    commands: Publisher<Reused<JointState>>,
+}
+
+impl Answerer {
+    fn lock_step(&self) -> MutexGuard<'_, Step> {
+        self.step.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Answer every state in the reader's cache, in order.
+    fn answer_available(&self) {
+        let mut step = self.lock_step();
+        loop {
+            let sample = match self.states.take_seed(self.seed.clone()) {
+                Ok(None) => return,
+                Ok(Some((msg, _))) => Ok(msg),
+                Err(e) => Err(e),
+            };
+            step.answer(sample, Instant::now(), |command| {
+                self.commands.publish(command).map_err(|e| match e {
+                    WriteError::WouldBlock { .. } => PublishError::Full,
+                    e => PublishError::Other(e),
+                })
+            });
+        }
+    }
 }
 
 /// Run the controller until SIGINT/SIGTERM.
@@ -61,7 +87,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     }
     let signals = smol::Async::new(signal_rx).context("signal socket")?;
     let design = cfg.design();
-    let mut controller = build_design(cfg.law, &design).context("building the law")?;
+    let controller = build_design(cfg.law, &design).context("building the law")?;
     let k_now = controller.gain_matrix().map(row_major).unwrap_or_else(|| {
         design
             .law_params()
@@ -77,8 +103,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
 
     let shared = Arc::new(Shared {
         params: Mutex::new(design.clone()),
-        pending: Mutex::new(Pending::default()),
-        has_pending: AtomicBool::new(false),
+        pending: Arc::default(),
         started: AtomicBool::new(false),
     });
     let law = cfg.law;
@@ -116,11 +141,7 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
                 c.describe()
             );
             *p = next;
-            acts.pending
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .controller = Some(c);
-            acts.has_pending.store(true, Ordering::Release);
+            acts.pending.offer(c);
             Ok(())
         }));
 
@@ -143,7 +164,8 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         JointState::type_name(),
         &qos::state(),
     )?;
-    // Each state is decoded in place, within bounds (`adapter::state_seed`).
+    // Each state is decoded in place, within bounds (`adapter::state_seed`),
+    // by the answerer.
     let states = node
         .create_subscription::<JointStateView>(&t, Some(qos::state()))
         .context("/joint_states subscription")?;
@@ -153,9 +175,15 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
         JointState::type_name(),
         &qos::command(),
     )?;
-    // One command message, updated in place per state and published by handle.
+    // One command message, updated in place per state and published by
+    // handle, from the receive thread: never waits for a full window (the
+    // QoS policy is the contract's otherwise; how long a write blocks is
+    // local and does not take part in matching).
     let commands: Publisher<Reused<JointState>> = node
-        .create_publisher(&t, Some(qos::command()))
+        .create_publisher(
+            &t,
+            Some(qos::command().reliability_reliable(WhenFull::Fail)),
+        )
         .context("/joint_command publisher")?;
     let t = topic(
         &mut node,
@@ -170,158 +198,68 @@ pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
     msgs::context::spawn_spinner(&mut node)?;
     shared.started.store(true, Ordering::Release);
 
-    let counters = Counters::default();
-    let mut is_active = false;
-    let mut model = match (cfg.scenario, &cfg.joint) {
+    let model = match (cfg.scenario, &cfg.joint) {
         (ScenarioKind::Leg, _) => JointNames::fixed(ScenarioKind::Leg.joint_names()),
         (_, Some(j)) => JointNames::fixed(&[j.as_str()]),
         (_, None) => JointNames::learned(design.joints()),
     };
-    let mut last_state: Option<JointsState> = None;
-    let mut command = Reused::new(JointState::default());
-    let name = cfg.name.clone();
+    let overflow = OverflowCell::default();
     // Follow a new sim instance after 10 periods without the followed one.
-    let mut guard = StateGuard::new(Duration::from_secs_f64(
+    let silence = Duration::from_secs_f64(
         10.0 * shared
             .params
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .one
             .period_s,
-    ));
+    );
+    let answerer = Arc::new(Answerer {
+        step: Mutex::new(Step::new(
+            &cfg.name,
+            controller,
+            Arc::clone(&shared.pending),
+            model,
+            overflow.clone(),
+            silence,
+        )),
+        seed: state_seed(overflow),
+        states,
+        commands,
+    });
+    // Each state is answered on the participant's receive thread, as it
+    // lands in the reader's cache (no wake-up of another thread per state).
+    // The listener holds the answerer weakly: the reader it is set on is the
+    // answerer's own.
+    let weak = Arc::downgrade(&answerer);
+    answerer
+        .states
+        .set_on_data_available(Some(Arc::new(move || {
+            if let Some(a) = weak.upgrade() {
+                a.answer_available();
+            }
+        })));
+    // States that arrived before the listener was set.
+    answerer.answer_available();
 
     smol::block_on(async {
-        let overflow = OverflowCell::default();
-        let mut state_stream =
-            std::pin::pin!(states.async_stream_seed(state_seed(overflow.clone())));
         let mut active_stream = std::pin::pin!(active_sub.async_stream());
         let mut stop = std::pin::pin!(signals.readable().fuse());
         loop {
             futures::select_biased! {
-                s = state_stream.next() => {
-                    let Some(s) = s else { break };
-                    let msg = match s {
-                        Ok((msg, _)) => msg,
-                        Err(e) => {
-                            let Some(o) = overflow.take() else {
-                                counters.rejected_states.fetch_add(1, Ordering::Relaxed);
-                                tracing::debug!("undecodable /joint_states sample: {e:?}");
-                                continue;
-                            };
-                            // A state with a field over the decode limits: rejected as that
-                            // field would be after a full decode.
-                            counters.states.fetch_add(1, Ordering::Relaxed);
-                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
-                                match overflow_reject(o) {
-                                    None => warn!("state rejected (malformed frame_id): not answered"),
-                                    Some(r) => warn!(
-                                        "state rejected ({r:?}): joints over the decode limits ({o:?}) do not match the model's {:?}; not answered",
-                                        model.names()
-                                    ),
-                                }
-                            }
-                            continue;
-                        }
-                    };
-                    counters.states.fetch_add(1, Ordering::Relaxed);
-                    if shared.has_pending.swap(false, Ordering::Acquire) {
-                        if let Some(mut c) = shared.pending.lock().unwrap_or_else(|e| e.into_inner()).controller.take() {
-                            if let (true, Some(s)) = (is_active, &last_state) {
-                                c.activate_joints(s);
-                            }
-                            controller = c;
-                            if let Some(k) = controller.gain_matrix() {
-                                info!("law swapped in; K = {:?}", row_major(k));
-                            }
-                        }
-                    }
-                    match guard.admit(msg.frame_id(), std::time::Instant::now()) {
-                        Admit::Answer => {}
-                        Admit::Follow { from } => {
-                            model.forget_learned();
-                            match from {
-                                None => info!("following sim instance '{}'", msg.frame_id()),
-                                Some(f) => info!("following sim instance '{}' ('{f}' silent)", msg.frame_id()),
-                            }
-                        }
-                        Admit::Refuse { first } => {
-                            counters.refused_states.fetch_add(1, Ordering::Relaxed);
-                            if first {
-                                warn!(
-                                    "another sim on this domain: refusing states of instance '{}' while following '{}'",
-                                    msg.frame_id(),
-                                    guard.followed().unwrap_or_default()
-                                );
-                            }
-                            continue;
-                        }
-                        Admit::Malformed => {
-                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
-                                warn!("state rejected (malformed frame_id): not answered");
-                            }
-                            continue;
-                        }
-                    }
-                    let state = match state_from_msg(&msg, &mut model) {
-                        Ok(s) => s,
-                        Err(r) => {
-                            if counters.rejected_states.fetch_add(1, Ordering::Relaxed) < 5 {
-                                warn!(
-                                    "state rejected ({r:?}): joints {:?} do not match the model's {:?}; not answered",
-                                    msgs::param_table::truncate(&format!("{:?}", msg.names()), 120),
-                                    model.names()
-                                );
-                            }
-                            continue;
-                        }
-                    };
-                    last_state = Some(state);
-                    match controller.update_joints(&state) {
-                        Ok(cmd) => {
-                            let names = model.names().unwrap_or_default();
-                            let m = command.get_mut();
-                            write_command_frame_id(&mut m.header.frame_id, &name, msg.frame_id());
-                            set_command(m, msg.stamp, names, &cmd);
-                            if let Err(e) = commands.publish(command.share()) {
-                                warn!("publishing /joint_command failed: {e:?}");
-                            } else {
-                                counters.commands.fetch_add(1, Ordering::Relaxed);
-                            }
-                        }
-                        Err(e) => {
-                            if counters.law_errors.fetch_add(1, Ordering::Relaxed) < 5 {
-                                warn!("law refused the state: {e}");
-                            }
-                        }
-                    }
-                }
                 a = active_stream.next() => {
                     if let Some(Ok((msg, _))) = a {
-                        let now_active = msg.data == name;
-                        if now_active && !is_active {
-                            if let Some(s) = &last_state {
-                                controller.activate_joints(s);
-                            }
-                            info!("now active");
-                        } else if !now_active && is_active {
-                            controller.deactivate();
-                            info!("now standby ('{}' is active)", msg.data);
-                        }
-                        is_active = now_active;
+                        answerer.lock_step().follow_active_controller(&msg.data);
                     }
                 }
                 _ = stop => break,
             }
         }
     });
+    answerer.states.set_on_data_available(None);
+    let c = answerer.lock_step().counters();
     info!(
-        "controller '{}' stopped: {} states, {} commands, {} states rejected, {} of another sim refused, {} law errors",
-        cfg.name,
-        counters.states.load(Ordering::Relaxed),
-        counters.commands.load(Ordering::Relaxed),
-        counters.rejected_states.load(Ordering::Relaxed),
-        counters.refused_states.load(Ordering::Relaxed),
-        counters.law_errors.load(Ordering::Relaxed)
+        "controller '{}' stopped: {} states, {} commands, {} states rejected, {} of another sim refused, {} law errors, {} commands dropped on a full writer",
+        cfg.name, c.states, c.commands, c.rejected_states, c.refused_states, c.law_errors, c.full_publishes
     );
     drop(node);
     Ok(())
