@@ -5,6 +5,10 @@
   the sim stopped 1 s publishes `/joint_states` again; `record` stopped 0.1 s records what
   is published afterwards. (The continued process's threads wake from `epoll_wait` with
   EINTR, which must be waited through, not taken as the end of the event loop.)
+* A `/joint_command` reader that stops acknowledging (stopped, then killed) fills the
+  controller's reliable window: its commands are dropped and counted, never waited for
+  (the controller answers on its DDS receive thread), and it answers again once the
+  reader acknowledges again or is gone.
 * Service replies larger than one datagram (DATA_FRAG on the wire) reach an rclpy client,
   and the same client keeps getting replies afterwards.
 """
@@ -123,6 +127,45 @@ def test_record_stopped_100ms_records_what_is_published_afterwards(stack: Stack,
     got = {int(m.position[0]) for m in read_bag(bag).get("/joint_states", [])}
     missing = [i for i in after if i not in got]
     assert not missing, f"{len(missing)} of {len(after)} messages published after SIGCONT not recorded"
+
+
+def test_a_command_reader_that_stops_acknowledging_costs_commands_not_the_controller(
+        stack: Stack, ros: Ros, tmp_path):
+    # At 1 kHz a reader that acknowledges nothing fills RustDDS's reliable window (8192
+    # samples) in ~8 s; its 12 s lease keeps it matched through a 10 s stop.
+    stack.sim("--active", "lqr", "--rate-hz", "1000")
+    lqr = stack.controller("lqr", "--rate-hz", "1000")
+    diag = ros.record("/diagnostics")
+    rec = stack.start("record", "record", "-o", tmp_path / "bag", "/joint_command",
+                      env={"STACK_DDS_LEASE_S": "12"})
+    assert wait_until(lambda: "RECORDING" in rec.output(), 15), rec.output()
+    assert wait_until(lambda: heard(diag, "lqr") > 500, 30), f"loop did not start: {cmd_counts(diag)}"
+    time.sleep(1.0)  # record's reader matched and acknowledging
+
+    # Stopped 10 s, within its lease: it acknowledges nothing, the window fills.
+    stop_for(rec, 10.0)
+    assert wait_until(lambda: "window is full" in lqr.output(), 5), lqr.output()[-2000:]
+    h_cont = heard(diag, "lqr")
+    assert wait_until(lambda: heard(diag, "lqr") >= h_cont + 1000, 20), (
+        f"lqr answered nothing after the reader acknowledged again: {h_cont} -> {heard(diag, 'lqr')}")
+
+    # Stopped until the window is full again, then gone: answered again once its lease
+    # expired.
+    n_full = lqr.output().count("window is full")
+    rec.signal(signal.SIGSTOP)
+    assert wait_until(lambda: lqr.output().count("window is full") > n_full, 15), lqr.output()[-2000:]
+    rec.signal(signal.SIGKILL)
+    h_kill = heard(diag, "lqr")
+    assert wait_until(lambda: heard(diag, "lqr") >= h_kill + 1000, 30), (
+        f"lqr answered nothing after the stalled reader disappeared: {h_kill} -> {heard(diag, 'lqr')}")
+
+    assert lqr.alive()
+    lqr.signal(signal.SIGINT)
+    assert lqr.wait(10) == 0, lqr.output()[-2000:]
+    stopped = [ln for ln in lqr.output().splitlines() if "stopped:" in ln]
+    assert stopped, lqr.output()[-2000:]
+    dropped = int(stopped[-1].split(" commands dropped on a full writer")[0].rsplit(" ", 1)[-1])
+    assert dropped > 0, stopped[-1]
 
 
 # -- large service replies -------------------------------------------------------------
