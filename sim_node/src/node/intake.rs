@@ -37,6 +37,9 @@ use crate::wire::{self, Command, CommandSeed, OverflowCell, OverflowReject, Wren
 type CommandSample = ros2_client::ReadResult<(Command, ros2_client::MessageInfo)>;
 
 /// What a wait for the next `/joint_command` sample ended with.
+// The stream yields the decoded command by value, so it is moved once more
+// here; boxing it would allocate per command on the tick thread.
+#[allow(clippy::large_enum_variant)]
 pub(super) enum Next {
     Sample(CommandSample),
     /// The subscription is gone.
