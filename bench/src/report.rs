@@ -349,24 +349,32 @@ impl Results {
                     .map(|r| r <= 2.0),
                 note: cyclone_note.clone(),
             },
-            Target {
-                name: "rust_vs_cyclone_p99_1khz".into(),
-                goal: "Rust round trip p99 <= 1.5x Cyclone ddsperf's (1 kHz, same run)".into(),
-                value: cyclone.as_ref().and_then(|p| p.rust_over_p99),
-                // Our p99 is over the ticks answered in time: it only compares with ddsperf's
-                // (every pong, however late) when hardly any tick went unanswered.
-                met: cyclone
-                    .as_ref()
-                    .and_then(|p| p.rust_over_p99)
-                    .zip(k.as_ref())
-                    .map(|(r, e)| r <= 1.5 && e.miss_fraction <= P99_COMPARABLE_MISS),
-                note: match k.as_ref() {
-                    Some(e) if e.miss_fraction > P99_COMPARABLE_MISS => format!(
-                        "not comparable: {:.2}% of Rust's ticks unanswered (its p99 excludes them)",
-                        100.0 * e.miss_fraction
-                    ),
-                    _ => cyclone_note,
-                },
+            {
+                // Our answered-only p99 leaves out the ticks without a command in time, while
+                // ddsperf's p99 covers every pong however late; so the comparison counts those
+                // ticks as late (`latency_incl_missed_us`), which has no p99 once 1 % missed.
+                let incl = k.as_ref().and_then(|e| e.latency_incl_missed_us.p99);
+                let peer_p99 = cyclone.as_ref().and_then(|p| p.latency_us).map(|l| l.p99);
+                let value = incl
+                    .zip(peer_p99)
+                    .and_then(|(r, c)| (c > 0.0).then(|| (r / c * 100.0).round() / 100.0));
+                Target {
+                    name: "rust_vs_cyclone_p99_1khz".into(),
+                    goal: "Rust round trip p99 <= 1.5x Cyclone ddsperf's (1 kHz, same run)".into(),
+                    value,
+                    met: match (k.as_ref(), peer_p99) {
+                        (Some(_), Some(_)) => Some(value.is_some_and(|r| r <= 1.5)),
+                        _ => None,
+                    },
+                    note: match (k.as_ref(), cyclone.as_ref().and_then(|p| p.rust_over_p99)) {
+                        (Some(e), Some(answered)) => format!(
+                            "Rust's {:.2}% ticks without a command in time counted as late \
+                             (over answered ticks only: {answered:.2})",
+                            100.0 * e.miss_fraction
+                        ),
+                        _ => cyclone_note,
+                    },
+                }
             },
         ];
         if cyclone.is_none() {
@@ -398,6 +406,18 @@ impl Results {
                 note: k
                     .as_ref()
                     .map(|e| format!("{} s measured; {full_note}", e.window_s))
+                    .unwrap_or_default(),
+            },
+            Target {
+                name: "rust_1khz_stale".into(),
+                goal: "Rust at 1 kHz: ticks without a command in time <= 0.1 % over 60 s".into(),
+                value: k.as_ref().map(|e| (e.miss_fraction * 1e5).round() / 1e3),
+                met: k
+                    .as_ref()
+                    .map(|e| e.miss_fraction <= 0.001 && e.window_s >= 59.0),
+                note: k
+                    .as_ref()
+                    .map(|e| format!("{} of {} ticks; {full_note}", e.stale, e.ticks))
                     .unwrap_or_default(),
             },
             Target {
@@ -439,10 +459,6 @@ impl Results {
         self.targets = targets;
     }
 }
-
-/// Share of unanswered ticks up to which Rust's p99 (over answered ticks) is compared with a
-/// peer's p99 (over all round trips).
-const P99_COMPARABLE_MISS: f64 = 0.001;
 
 fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or_else(|| "—".to_owned(), |x| format!("{x:.0}{unit}"))
