@@ -3,10 +3,10 @@
 //!
 //! The `/joint_command` stream is woken by RustDDS's event loop, which calls
 //! the stream's waker when a sample lands in the reader's cache. Under
-//! `smol::block_on` with a `smol::Timer` for the deadline, that wait went
+//! `smol::block_on` with a `smol::Timer` for the deadline, that wait would go
 //! through async-io's reactor: inserting and removing the timer each tick
-//! wrote its `eventfd` twice and woke the reactor's own thread, on every
-//! tick, while the sample's wake-up itself needed none of it. Here the waker
+//! writes its `eventfd` twice and wakes the reactor's own thread, on every
+//! tick, while the sample's wake-up itself needs none of it. Here the waker
 //! unparks the tick thread directly ([`std::thread::Thread::unpark`], one
 //! futex wake), and the deadline is the park's timeout.
 //!
