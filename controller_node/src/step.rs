@@ -72,6 +72,15 @@ pub struct Counters {
     pub full_publishes: u64,
 }
 
+impl Counters {
+    /// Count a state not answered; whether it is among the first of its
+    /// count that get logged.
+    fn reject(&mut self) -> bool {
+        self.rejected_states += 1;
+        self.rejected_states <= LOGGED_PER_KIND
+    }
+}
+
 /// Why a command was not published.
 #[derive(Debug)]
 pub enum PublishError<E> {
@@ -153,8 +162,7 @@ impl Step {
                 // A state with a field over the decode limits: rejected as that
                 // field would be after a full decode.
                 c.states += 1;
-                c.rejected_states += 1;
-                if c.rejected_states <= LOGGED_PER_KIND {
+                if c.reject() {
                     match overflow_reject(o) {
                         None => warn!("state rejected (malformed frame_id): not answered"),
                         Some(r) => warn!(
@@ -197,8 +205,7 @@ impl Step {
                 return;
             }
             Admit::Malformed => {
-                c.rejected_states += 1;
-                if c.rejected_states <= LOGGED_PER_KIND {
+                if c.reject() {
                     warn!("state rejected (malformed frame_id): not answered");
                 }
                 return;
@@ -207,8 +214,7 @@ impl Step {
         let state = match state_from_msg(&msg, &mut self.model) {
             Ok(s) => s,
             Err(r) => {
-                c.rejected_states += 1;
-                if c.rejected_states <= LOGGED_PER_KIND {
+                if c.reject() {
                     warn!(
                         "state rejected ({r:?}): joints {:?} do not match the model's {:?}; not answered",
                         msgs::param_table::truncate(&format!("{:?}", msg.names()), 120),
