@@ -3,11 +3,25 @@ services under full-speed lockstep, and a real run recorded and plotted."""
 
 from __future__ import annotations
 
+import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
-from harness import wait_until
+import pytest
+
+from harness import binary, wait_until
+
+
+def sched_of_threads(pid: int) -> dict[str, tuple[int, int]]:
+    """Each thread's (policy, rt_priority) from /proc (proc(5): fields 41, 40)."""
+    out = {}
+    for t in Path(f"/proc/{pid}/task").iterdir():
+        stat = (t / "stat").read_text()
+        f = stat[stat.rindex(")") + 2:].split()
+        out[f"{(t / 'comm').read_text().strip()}/{t.name}"] = (int(f[41 - 3]), int(f[40 - 3]))
+    return out
 
 
 def test_sigint_and_sigterm_stop_every_node_within_a_second_with_exit_0(stack, ros):
@@ -49,6 +63,8 @@ def test_bad_config_exits_2_with_one_line(stack, tmp_path):
         (["sim_node", "--erp", "1.5"], "erp"),
         (["sim_node", "--params-file", str(bad)], "malformed"),
         (["controller_node", "--law", "pid"], "pid"),
+        (["sim_node", "--thread-priority", "100"], "thread_priority"),
+        (["controller_node", "--law", "lqr", "--ros-args", "-p", "thread_priority:=-1"], "thread_priority"),
     ]
     for args, needle in cases:
         r = stack.run(args[0], args[0], *args[1:], timeout=20).completed()
@@ -108,3 +124,43 @@ def test_a_real_lockstep_run_recorded_reads_back_and_plots(stack, ros, tmp_path)
     assert r.returncode == 0, r.stderr
     assert png.stat().st_size > 10_000
     assert "gains" in r.stdout and "peak" in r.stdout, r.stdout
+
+
+SCHED_FIFO = 1
+
+
+def test_thread_priority_puts_every_thread_under_sched_fifo(stack, ros):
+    """`thread_priority` (flag or `-p`) is set before the node starts a thread,
+    so every thread, DDS ones included, runs under SCHED_FIFO at that priority,
+    and the loop closes as usual."""
+    if os.geteuid() != 0:
+        pytest.skip("setting SCHED_FIFO needs root here")
+    c = stack.controller("gains", "--thread-priority", "11")
+    s = stack.sim("--active", "gains", "--ros-args", "-p", "thread_priority:=10")
+    cmds = ros.record("/joint_command")
+    assert wait_until(lambda: len(cmds.msgs()) > 10, 15.0), stack.logs()[-3000:]
+    for proc, prio in ((s, 10), (c, 11)):
+        threads = sched_of_threads(proc.pid)
+        assert len(threads) >= 4, threads
+        wrong = {n: v for n, v in threads.items() if v != (SCHED_FIFO, prio)}
+        assert not wrong, f"{proc.name}: threads not at SCHED_FIFO {prio}: {wrong}"
+        assert "SCHED_FIFO" in proc.wait_line(lambda l: "thread_priority" in l, 5.0)
+
+
+def test_a_refused_thread_priority_warns_and_runs_on_the_default_scheduler(stack, ros):
+    """Without the right to real-time priority (an unprivileged user), the node
+    says so in one warning and runs, and answers, on the default scheduler."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root to start the node as another user")
+    exe = binary("controller_node")
+    drop = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    if subprocess.run([*drop, "test", "-x", str(exe)]).returncode != 0:
+        pytest.skip(f"{exe} is not executable by an unprivileged user")
+    c = stack.spawn("nobody", [*drop, exe, "--law", "gains", "--thread-priority", "30"])
+    stack.sim("--active", "gains")
+    line = c.wait_line(lambda l: "thread_priority" in l, 10.0)
+    assert "refused" in line and "default scheduler" in line, line
+    cmds = ros.record("/joint_command")
+    assert wait_until(lambda: len(cmds.msgs()) > 10, 15.0), stack.logs()[-3000:]
+    threads = sched_of_threads(c.pid)
+    assert all(policy == 0 for policy, _ in threads.values()), threads

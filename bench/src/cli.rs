@@ -36,7 +36,8 @@ pub struct Cli {
     /// Where child logs and latency CSVs go (default /tmp/bench-logs/<pid>).
     #[arg(long)]
     pub log_dir: Option<PathBuf>,
-    /// Run the children (sim and controllers alike) under SCHED_FIFO with this priority (root).
+    /// Run the children (sim and controllers alike) under SCHED_FIFO with this priority (root):
+    /// the stack's nodes through their `--thread-priority`, other programs under `chrt -f`.
     #[arg(long)]
     pub rt_prio: Option<u8>,
     /// The sim's tick-thread timer slack, ns (sim_node's --timer-slack-ns; its default is 1).

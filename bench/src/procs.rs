@@ -66,6 +66,14 @@ pub struct Sched {
     pub timer_slack_ns: Option<u64>,
 }
 
+/// Whether `program` is one of the stack's nodes, which take `--thread-priority`.
+fn is_stack_node(program: &Path) -> bool {
+    matches!(
+        program.file_name().and_then(|n| n.to_str()),
+        Some("sim_node" | "controller_node")
+    )
+}
+
 /// A running child process (see the module docs for how it is stopped).
 #[derive(Debug)]
 pub struct Child {
@@ -92,15 +100,22 @@ impl Child {
         let out = File::create(&log_path).with_context(|| format!("{}", log_path.display()))?;
         let err = out.try_clone()?;
         // No `unsafe` pre-exec hook: util-linux does it. `setpriv --pdeathsig KILL`
-        // kills the child if the bench dies; `chrt -f P` runs it under SCHED_FIFO.
-        // Both exec in place, so the pid (and process group) is the program's.
+        // kills the child if the bench dies; it execs in place, so the pid (and
+        // process group) is the program's. SCHED_FIFO: the stack's nodes set it
+        // themselves (`--thread-priority`, the flag a user would give; before
+        // the rest, which may end in `--ros-args`), any other program runs
+        // under `chrt -f P`, which also execs in place.
+        let node_flag = sched.rt_prio.filter(|_| is_stack_node(program));
         let mut cmd = Command::new("setpriv");
         cmd.args(["--pdeathsig", "KILL", "--"]);
-        if let Some(p) = sched.rt_prio {
+        if let (Some(p), None) = (sched.rt_prio, node_flag) {
             cmd.args(["chrt", "-f", &p.to_string()]);
         }
-        cmd.arg(program)
-            .args(args)
+        cmd.arg(program);
+        if let Some(p) = node_flag {
+            cmd.args(["--thread-priority", &p.to_string()]);
+        }
+        cmd.args(args)
             .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(out)

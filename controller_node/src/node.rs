@@ -76,6 +76,8 @@ impl Answerer {
 
 /// Run the controller until SIGINT/SIGTERM.
 pub fn run(cfg: ControllerConfig) -> anyhow::Result<()> {
+    // Before any thread starts, so that every thread inherits it.
+    msgs::sched::apply_thread_priority(cfg.thread_priority);
     // SIGINT/SIGTERM write to a socket the loop waits on beside its topics, so
     // it stops at once without a periodic timer: a registered async-io timer
     // costs an allocation at every turn of the reactor (its timer map is

@@ -127,6 +127,7 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
         false,
         Apply::StartUp,
     ),
+    msgs::sched::thread_priority_spec(Apply::StartUp),
     spec(
         "k",
         DoubleArray,

@@ -15,7 +15,7 @@
 //!   `sensor_msgs/JointState` into a fixed-size view, the nodes' hot-path decoder), a message published every tick without being
 //!   rebuilt ([`Reused`]), the ROS 2 params-file reader ([`params`]),
 //!   the declarative parameter tables of the nodes ([`param_table`]), the scenario choice
-//!   ([`scenario`]) and design-model choice ([`design_model`]), the `/diagnostics` key
+//!   ([`scenario`]), the nodes' real-time scheduling ([`sched`]) and design-model choice ([`design_model`]), the `/diagnostics` key
 //!   names ([`diagnostics`]), the nodes' log setup ([`logging`]), flag parsing ([`cli`]) and the
 //!   standard ROS 2 arguments with rcl's name resolution ([`ros_args`]);
 //!   input validation lives with its user, `sim_node::wire`.
@@ -35,6 +35,7 @@ pub mod qos;
 pub mod reused;
 pub mod ros_args;
 pub mod scenario;
+pub mod sched;
 pub mod seed;
 pub mod time;
 pub mod types;

@@ -211,6 +211,7 @@ pub const TABLE: ParamTable<Apply> = ParamTable(&[
     spec("busy_wait_us", Integer, Default::Integer(0), "µs",
         "real-time mode: busy-wait the last N µs before each tick (shorter than the period)",
         Rule::IntRange { min: 0, max: u32::MAX as i64 }, ReadOnly, false, StartUp),
+    msgs::sched::thread_priority_spec(StartUp),
     spec("wait_subscribers", Integer, Default::Integer(0), "subscribers",
         "before the first tick, wait until /joint_states has this many matched subscribers",
         Rule::IntRange { min: 0, max: u32::MAX as i64 }, ReadOnly, false, StartUp),

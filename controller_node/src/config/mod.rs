@@ -93,6 +93,9 @@ pub struct Cli {
     /// Only answer states of this joint (default: any one-joint state).
     #[arg(long)]
     pub joint: Option<String>,
+    /// SCHED_FIFO priority of all the node's threads (1..99; 0: the default scheduler).
+    #[arg(long, allow_negative_numbers = true)]
+    pub thread_priority: Option<i64>,
     /// ROS 2 parameters YAML (`<name>: ros__parameters: {...}`).
     #[arg(long)]
     pub params_file: Option<PathBuf>,
@@ -127,6 +130,8 @@ pub struct ControllerConfig {
     pub joint: Option<String>,
     /// The standard `use_sim_time` parameter (from the params file).
     pub use_sim_time: bool,
+    /// `SCHED_FIFO` priority of the node's threads (0: the default scheduler).
+    pub thread_priority: u8,
 }
 
 /// Parse "a,b,..." (the `--k` / `--q` flags) into the array parameter `field`,
@@ -604,6 +609,19 @@ impl ControllerConfig {
                 format!("'{j}' selects one joint; the leg's controller answers the states of all its joints"),
             ));
         }
+        let priority_spec = TABLE.spec(msgs::sched::THREAD_PRIORITY);
+        let thread_priority = match cli.thread_priority {
+            Some(p) => ParameterValue::Integer(p),
+            None => given
+                .get(priority_spec.name)
+                .cloned()
+                .or_else(|| priority_spec.default_value())
+                .expect("thread_priority has a default"),
+        };
+        priority_spec.check(&thread_priority)?;
+        let ParameterValue::Integer(thread_priority) = thread_priority else {
+            unreachable!("checked as an integer")
+        };
         Ok(Self {
             name,
             namespace,
@@ -614,6 +632,8 @@ impl ControllerConfig {
             scenario,
             joint,
             use_sim_time,
+            // The table's rule (0..=99) makes the conversion exact.
+            thread_priority: thread_priority as u8,
         })
     }
 }

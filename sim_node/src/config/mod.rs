@@ -104,6 +104,9 @@ pub struct Cli {
     /// Busy-wait the last N µs before each tick instead of sleeping (real-time mode).
     #[arg(long)]
     pub busy_wait_us: Option<u64>,
+    /// SCHED_FIFO priority of all the node's threads (1..99; 0: the default scheduler).
+    #[arg(long, allow_negative_numbers = true)]
+    pub thread_priority: Option<i64>,
 
     // Scenario parameters.
     /// Ankle: sphere mass, kg.
@@ -232,6 +235,8 @@ pub struct SimConfig {
     pub timer_slack_ns: u64,
     /// Busy-wait before each tick, µs.
     pub busy_wait_us: u64,
+    /// `SCHED_FIFO` priority of the node's threads (0: the default scheduler).
+    pub thread_priority: u8,
 }
 
 impl SimConfig {
@@ -434,6 +439,10 @@ fn cli_values(cli: &Cli) -> Result<Vec<(&'static str, ParameterValue)>, ConfigEr
     );
     f("timer_slack_ns", int("timer_slack_ns", cli.timer_slack_ns)?);
     f("busy_wait_us", int("busy_wait_us", cli.busy_wait_us)?);
+    f(
+        msgs::sched::THREAD_PRIORITY,
+        cli.thread_priority.map(Integer),
+    );
     f("mass_kg", cli.mass_kg.map(Double));
     f("length_m", cli.length_m.map(Double));
     f("gravity", cli.gravity.map(Double));
@@ -578,6 +587,8 @@ impl SimConfig {
             return Err(bad("busy_wait_us", "must be shorter than the period"));
         }
         let wait_subscribers = src.int_or_default("wait_subscribers")? as u32;
+        // The table's rule (0..=99) makes the conversion exact.
+        let thread_priority = src.int_or_default(msgs::sched::THREAD_PRIORITY)? as u8;
 
         // Scenario: start from its own defaults, override what was given.
         let mut scenario = ScenarioConfig::default_for(scenario_kind);
@@ -689,6 +700,7 @@ impl SimConfig {
             wait_subscribers,
             timer_slack_ns,
             busy_wait_us,
+            thread_priority,
         })
     }
 }
