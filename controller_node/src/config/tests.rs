@@ -201,3 +201,35 @@ fn ros_args_name_the_controller_and_set_its_parameters() {
     .unwrap_err();
     assert!(e.to_string().contains("controller_name"), "{e}");
 }
+
+#[test]
+fn thread_priority_comes_from_the_flag_ros_params_or_file_by_one_rule() {
+    let prio = |line: &str| from_line(line).map(|c| c.thread_priority);
+    assert_eq!(prio("controller_node --law lqr").unwrap(), 0);
+    assert_eq!(
+        prio("controller_node --law lqr --thread-priority 50").unwrap(),
+        50
+    );
+    assert_eq!(
+        prio("controller_node --law lqr --thread-priority 5 --ros-args -p thread_priority:=60")
+            .unwrap(),
+        60
+    );
+    let c = with_file(
+        cli("lqr"),
+        "lqr:\n  ros__parameters:\n    thread_priority: 99\n",
+        "prio",
+    )
+    .unwrap();
+    assert_eq!(c.thread_priority, 99);
+    for bad in [
+        "--thread-priority 100",
+        "--thread-priority -1",
+        "--ros-args -p thread_priority:=2.5",
+    ] {
+        let e = prio(&format!("controller_node --law lqr {bad}"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("thread_priority"), "{bad}: {e}");
+    }
+}

@@ -318,3 +318,31 @@ fn the_own_params_file_is_below_ros_params_and_flags() {
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn thread_priority_comes_from_the_flag_ros_params_or_file_by_one_rule() {
+    let prio = |line: &str| from_line(line).map(|c| c.thread_priority);
+    assert_eq!(prio("sim_node").unwrap(), 0);
+    assert_eq!(prio("sim_node --thread-priority 50").unwrap(), 50);
+    assert_eq!(
+        prio("sim_node --thread-priority 5 --ros-args -p thread_priority:=60").unwrap(),
+        60
+    );
+    assert_eq!(
+        with_file(
+            "sim:\n  ros__parameters:\n    thread_priority: 99\n",
+            "prio"
+        )
+        .unwrap()
+        .thread_priority,
+        99
+    );
+    for bad in [
+        "--thread-priority 100",
+        "--thread-priority -1",
+        "--ros-args -p thread_priority:=high",
+    ] {
+        let e = prio(&format!("sim_node {bad}")).unwrap_err().to_string();
+        assert!(e.contains("thread_priority"), "{bad}: {e}");
+    }
+}
