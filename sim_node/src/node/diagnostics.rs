@@ -1,6 +1,6 @@
 //! `/diagnostics`: the array built by a pure function ([`build`]) from the
 //! counters and the tick loop's snapshot, and the thread that publishes it
-//! at 1 Hz and at once on watchdog events (at most 10 times a second).
+//! at 1 Hz and at once on watchdog events.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -236,16 +236,6 @@ fn diagnostics(cfg: &SimConfig, joint: &str, sh: &Shared) -> DiagnosticArray {
     })
 }
 
-/// The shortest time between two arrays published for events: at most 10
-/// event-driven arrays a second, the first of a burst at once.
-const EVENT_GAP: Duration = Duration::from_millis(100);
-
-/// When an array for an event may go out, if not at once: [`EVENT_GAP`]
-/// after the `last` one.
-fn event_due(last: Option<Instant>, now: Instant) -> Option<Instant> {
-    last.map(|t| t + EVENT_GAP).filter(|due| *due > now)
-}
-
 pub(super) fn start_diagnostics(
     node: &mut Node,
     cfg: &SimConfig,
@@ -267,26 +257,16 @@ pub(super) fn start_diagnostics(
         .spawn(move || {
             smol::block_on(async {
                 let mut next = Instant::now() + Duration::from_secs(1);
-                let mut last: Option<Instant> = None;
                 loop {
                     let timer = smol::Timer::at(next);
                     match futures::future::select(Box::pin(events.recv()), timer).await {
                         Either::Left((Err(_), _)) => return,
-                        Either::Left((Ok(()), _)) => {
-                            // A flapping watchdog sends an event every few
-                            // ticks; one array per EVENT_GAP carries them all,
-                            // so the thread cannot take the loop's CPU.
-                            if let Some(due) = event_due(last, Instant::now()) {
-                                smol::Timer::at(due).await;
-                            }
-                            while events.try_recv().is_ok() {}
-                        }
+                        Either::Left((Ok(()), _)) => {}
                         Either::Right(_) => next += Duration::from_secs(1),
                     }
                     if let Err(e) = publisher.publish(diagnostics(&cfg, &joint, &shared)) {
                         warn!("publishing /diagnostics failed: {e:?}");
                     }
-                    last = Some(Instant::now());
                     if shared.shutdown.load(Ordering::Relaxed) {
                         return;
                     }
@@ -338,15 +318,6 @@ mod tests {
 
     fn value<'a>(s: &'a DiagnosticStatus, k: &str) -> &'a str {
         &s.values.iter().find(|v| v.key == k).unwrap().value
-    }
-
-    #[test]
-    fn an_event_goes_out_at_once_unless_an_array_just_did() {
-        let now = Instant::now();
-        assert_eq!(event_due(None, now), None);
-        assert_eq!(event_due(Some(now - EVENT_GAP * 2), now), None);
-        let last = now - EVENT_GAP / 4;
-        assert_eq!(event_due(Some(last), now), Some(last + EVENT_GAP));
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //! Threads: the tick loop (this module's [`run`], which owns the scenario and
 //! the topic endpoints), the ros2-client spinner (parameter services), a
 //! service thread (`~/pause`, `~/step`, `~/reset`), and a diagnostics thread
-//! (`/diagnostics` at 1 Hz and at once on watchdog events, at most 10 a second). Only atomics and
+//! (`/diagnostics` at 1 Hz and at once on watchdog events). Only atomics and
 //! channels cross between them, so services and parameters answer while the
 //! loop runs flat out.
 
@@ -139,8 +139,6 @@ pub const SWITCH_RECENT_S: f64 = 0.5;
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
 pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
-    // Before any thread starts, so that every thread inherits it.
-    msgs::sched::apply_thread_priority(cfg.thread_priority);
     let scenario = SimWorld::new(&cfg.scenario).context("scenario")?;
     let joints = scenario.joint_names();
     let plant = scenario.as_single().map(|s| s.plant());
