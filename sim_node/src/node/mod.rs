@@ -139,6 +139,8 @@ pub const SWITCH_RECENT_S: f64 = 0.5;
 
 /// Run the sim node until `--duration`, SIGINT or SIGTERM.
 pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
+    // Before any thread starts, so that every thread inherits it.
+    msgs::sched::apply_thread_priority(cfg.thread_priority);
     let scenario = SimWorld::new(&cfg.scenario).context("scenario")?;
     let joints = scenario.joint_names();
     let plant = scenario.as_single().map(|s| s.plant());
