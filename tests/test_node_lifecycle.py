@@ -129,10 +129,19 @@ def test_a_real_lockstep_run_recorded_reads_back_and_plots(stack, ros, tmp_path)
 SCHED_FIFO = 1
 
 
-def test_thread_priority_puts_every_thread_under_sched_fifo(stack, ros):
+HELPERS = ("sim-services", "sim-diagnostics", "ros-spinner")
+# On the loop's path: the tick / main thread and the DDS event loop, which
+# receives (and in the controller answers) each sample. Others (RustDDS's
+# discovery thread; async-io's, started by whichever thread first needs it)
+# inherit from whoever starts them and are not asserted.
+LOOP_PATH = ("sim_node", "controller_node", "RustDDS Partici")
+
+
+def test_thread_priority_puts_the_loop_threads_under_sched_fifo(stack, ros):
     """`thread_priority` (flag or `-p`) is set before the node starts a thread,
-    so every thread, DDS ones included, runs under SCHED_FIFO at that priority,
-    and the loop closes as usual."""
+    so its threads, DDS ones included, run under SCHED_FIFO at that priority;
+    the helpers off the loop's path (services, parameters, diagnostics) go
+    back to the default scheduler. The loop closes as usual."""
     if os.geteuid() != 0:
         pytest.skip("setting SCHED_FIFO needs root here")
     c = stack.controller("gains", "--thread-priority", "11")
@@ -142,8 +151,12 @@ def test_thread_priority_puts_every_thread_under_sched_fifo(stack, ros):
     for proc, prio in ((s, 10), (c, 11)):
         threads = sched_of_threads(proc.pid)
         assert len(threads) >= 4, threads
-        wrong = {n: v for n, v in threads.items() if v != (SCHED_FIFO, prio)}
-        assert not wrong, f"{proc.name}: threads not at SCHED_FIFO {prio}: {wrong}"
+        kind = {n: n.split("/")[0] for n in threads}
+        want = {n: (0, 0) if k in HELPERS else (SCHED_FIFO, prio)
+                for n, k in kind.items() if k in HELPERS or k in LOOP_PATH}
+        wrong = {n: threads[n] for n, v in want.items() if threads[n] != v}
+        assert not wrong, f"{proc.name}: threads not as expected ({want}): {wrong}"
+        assert {kind[n] for n in want} >= {"RustDDS Partici", "ros-spinner"}, threads
         assert "SCHED_FIFO" in proc.wait_line(lambda l: "thread_priority" in l, 5.0)
 
 

@@ -162,13 +162,11 @@ pub enum SpinnerError {
 /// requests while they do. It runs until the node is dropped; an error it stops with is logged.
 pub fn spawn_spinner(node: &mut Node) -> Result<(), SpinnerError> {
     let spinner = node.spinner().map_err(SpinnerError::Create)?;
-    std::thread::Builder::new()
-        .name("ros-spinner".into())
-        .spawn(move || {
-            if let Err(e) = smol::block_on(spinner.spin()) {
-                tracing::error!("spinner stopped: {e:?}");
-            }
-        })?;
+    crate::sched::spawn_helper("ros-spinner", move || {
+        if let Err(e) = smol::block_on(spinner.spin()) {
+            tracing::error!("spinner stopped: {e:?}");
+        }
+    })?;
     Ok(())
 }
 

@@ -11,6 +11,12 @@
 //! with two CPUs a FIFO process can delay everything else on the host, so it
 //! is the operator's choice, as `chrt -f` would be.
 //!
+//! The node's helper threads, off the loop's path (parameter and service
+//! servers, diagnostics), start through [`spawn_helper`] and go back to the
+//! default scheduler: threads of one FIFO priority do not preempt each other,
+//! so a helper busy for a few milliseconds would otherwise hold a CPU against
+//! the loop, as ros2_control keeps only its update thread real-time.
+//!
 //! When the kernel refuses (no `CAP_SYS_NICE`, `RLIMIT_RTPRIO` too low) the
 //! node says so in one warning and runs on the default scheduler, as
 //! ros2_control does: a node that cannot get real-time priority still works,
@@ -106,6 +112,44 @@ pub fn apply_thread_priority(priority: u8) -> Scheduling {
     }
 }
 
+/// Start a thread off the loop's path, named `name`: it runs `f` on the
+/// default scheduler whatever `thread_priority` gave the node (see the
+/// module docs).
+pub fn spawn_helper<F, T>(name: &str, f: F) -> std::io::Result<std::thread::JoinHandle<T>>
+where
+    F: FnOnce() -> T + Send + 'static,
+    T: Send + 'static,
+{
+    std::thread::Builder::new()
+        .name(name.to_owned())
+        .spawn(move || {
+            leave_real_time();
+            f()
+        })
+}
+
+/// Put the calling thread back on the default scheduler (nice 0) if it runs
+/// under a real-time policy; any other thread is left as it is.
+fn leave_real_time() {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, thread_schedule_policy,
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadPriorityOsValue, ThreadSchedulePolicy,
+    };
+    if !matches!(
+        thread_schedule_policy(),
+        Ok(ThreadSchedulePolicy::Realtime(_))
+    ) {
+        return;
+    }
+    if let Err(e) = set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Os(ThreadPriorityOsValue::default()),
+        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+    ) {
+        tracing::warn!("a helper thread stays under SCHED_FIFO: {e}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,6 +170,31 @@ mod tests {
     #[test]
     fn zero_leaves_the_scheduler_alone() {
         assert_eq!(set_thread_priority(0).unwrap(), Scheduling::Default);
+    }
+
+    /// (policy, rt_priority) of the calling thread, from /proc (proc(5)).
+    fn own_sched() -> (u32, u32) {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+        let f: Vec<&str> = stat[stat.rfind(')').unwrap() + 2..].split(' ').collect();
+        (f[41 - 3].parse().unwrap(), f[40 - 3].parse().unwrap())
+    }
+
+    /// Under SCHED_FIFO (root), a plain thread inherits it and a helper goes
+    /// back to the default scheduler; without the right there is nothing to
+    /// leave, and the helper still runs.
+    #[test]
+    fn helpers_leave_sched_fifo_and_plain_threads_keep_it() {
+        std::thread::spawn(|| {
+            let fifo = set_thread_priority(9).is_ok();
+            let plain = std::thread::spawn(own_sched).join().unwrap();
+            let helper = spawn_helper("helper", own_sched).unwrap().join().unwrap();
+            assert_eq!(helper, (0, 0));
+            if fifo {
+                assert_eq!(plain, (1, 9));
+            }
+        })
+        .join()
+        .unwrap();
     }
 
     /// On a thread of its own, so the test runner's threads keep their policy:

@@ -252,28 +252,26 @@ pub(super) fn start_diagnostics(
         .create_publisher(&t, Some(qos::diagnostics()))
         .context("diagnostics publisher")?;
     let cfg = cfg.clone();
-    std::thread::Builder::new()
-        .name("sim-diagnostics".into())
-        .spawn(move || {
-            smol::block_on(async {
-                let mut next = Instant::now() + Duration::from_secs(1);
-                loop {
-                    let timer = smol::Timer::at(next);
-                    match futures::future::select(Box::pin(events.recv()), timer).await {
-                        Either::Left((Err(_), _)) => return,
-                        Either::Left((Ok(()), _)) => {}
-                        Either::Right(_) => next += Duration::from_secs(1),
-                    }
-                    if let Err(e) = publisher.publish(diagnostics(&cfg, &joint, &shared)) {
-                        warn!("publishing /diagnostics failed: {e:?}");
-                    }
-                    if shared.shutdown.load(Ordering::Relaxed) {
-                        return;
-                    }
+    msgs::sched::spawn_helper("sim-diagnostics", move || {
+        smol::block_on(async {
+            let mut next = Instant::now() + Duration::from_secs(1);
+            loop {
+                let timer = smol::Timer::at(next);
+                match futures::future::select(Box::pin(events.recv()), timer).await {
+                    Either::Left((Err(_), _)) => return,
+                    Either::Left((Ok(()), _)) => {}
+                    Either::Right(_) => next += Duration::from_secs(1),
                 }
-            })
+                if let Err(e) = publisher.publish(diagnostics(&cfg, &joint, &shared)) {
+                    warn!("publishing /diagnostics failed: {e:?}");
+                }
+                if shared.shutdown.load(Ordering::Relaxed) {
+                    return;
+                }
+            }
         })
-        .context("spawn diagnostics")?;
+    })
+    .context("spawn diagnostics")?;
     Ok(())
 }
 

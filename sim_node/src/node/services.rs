@@ -73,60 +73,55 @@ pub(super) fn start_services(
         )
         .context("reset service")?;
 
-    std::thread::Builder::new()
-        .name("sim-services".into())
-        .spawn(move || {
-            async fn ask(
-                ctl: &smol::channel::Sender<ControlRequest>,
-                what: Control,
-            ) -> (bool, String) {
-                let (tx, rx) = smol::channel::bounded(1);
-                if ctl.send(ControlRequest { what, reply: tx }).await.is_err() {
-                    return (false, "sim is shutting down".into());
-                }
-                let timeout = smol::Timer::after(Duration::from_secs(5));
-                match futures::future::select(Box::pin(rx.recv()), timeout).await {
-                    Either::Left((Ok(r), _)) => r,
-                    Either::Left((Err(_), _)) => (false, "sim is shutting down".into()),
-                    Either::Right(_) => (false, "sim did not answer within 5 s".into()),
+    msgs::sched::spawn_helper("sim-services", move || {
+        async fn ask(ctl: &smol::channel::Sender<ControlRequest>, what: Control) -> (bool, String) {
+            let (tx, rx) = smol::channel::bounded(1);
+            if ctl.send(ControlRequest { what, reply: tx }).await.is_err() {
+                return (false, "sim is shutting down".into());
+            }
+            let timeout = smol::Timer::after(Duration::from_secs(5));
+            match futures::future::select(Box::pin(rx.recv()), timeout).await {
+                Either::Left((Ok(r), _)) => r,
+                Either::Left((Err(_), _)) => (false, "sim is shutting down".into()),
+                Either::Right(_) => (false, "sim did not answer within 5 s".into()),
+            }
+        }
+        let pause_loop = async {
+            let mut s = std::pin::pin!(pause.receive_request_stream());
+            while let Some(r) = s.next().await {
+                if let Ok((id, req)) = r {
+                    let (success, message) = ask(&ctl, Control::Pause(req.data)).await;
+                    let _ = pause
+                        .async_send_response(id, msgs::SetBoolResponse { success, message })
+                        .await;
                 }
             }
-            let pause_loop = async {
-                let mut s = std::pin::pin!(pause.receive_request_stream());
-                while let Some(r) = s.next().await {
-                    if let Ok((id, req)) = r {
-                        let (success, message) = ask(&ctl, Control::Pause(req.data)).await;
-                        let _ = pause
-                            .async_send_response(id, msgs::SetBoolResponse { success, message })
-                            .await;
-                    }
+        };
+        let step_loop = async {
+            let mut s = std::pin::pin!(step.receive_request_stream());
+            while let Some(r) = s.next().await {
+                if let Ok((id, _)) = r {
+                    let (success, message) = ask(&ctl, Control::Step).await;
+                    let _ = step
+                        .async_send_response(id, TriggerResponse { success, message })
+                        .await;
                 }
-            };
-            let step_loop = async {
-                let mut s = std::pin::pin!(step.receive_request_stream());
-                while let Some(r) = s.next().await {
-                    if let Ok((id, _)) = r {
-                        let (success, message) = ask(&ctl, Control::Step).await;
-                        let _ = step
-                            .async_send_response(id, TriggerResponse { success, message })
-                            .await;
-                    }
+            }
+        };
+        let reset_loop = async {
+            let mut s = std::pin::pin!(reset.receive_request_stream());
+            while let Some(r) = s.next().await {
+                if let Ok((id, _)) = r {
+                    let (success, message) = ask(&ctl, Control::Reset).await;
+                    let _ = reset
+                        .async_send_response(id, TriggerResponse { success, message })
+                        .await;
                 }
-            };
-            let reset_loop = async {
-                let mut s = std::pin::pin!(reset.receive_request_stream());
-                while let Some(r) = s.next().await {
-                    if let Ok((id, _)) = r {
-                        let (success, message) = ask(&ctl, Control::Reset).await;
-                        let _ = reset
-                            .async_send_response(id, TriggerResponse { success, message })
-                            .await;
-                    }
-                }
-            };
-            smol::block_on(futures::future::join3(pause_loop, step_loop, reset_loop));
-        })
-        .context("spawn services")?;
+            }
+        };
+        smol::block_on(futures::future::join3(pause_loop, step_loop, reset_loop));
+    })
+    .context("spawn services")?;
     Ok(())
 }
 
