@@ -16,7 +16,39 @@ use crate::config::{Mode, ServiceNames};
 use crate::timing::Grid;
 use crate::wire::Command;
 
+/// Send `what` to the tick loop and wait for its answer (at most 5 s).
+async fn ask(ctl: &smol::channel::Sender<ControlRequest>, what: Control) -> (bool, String) {
+    let (tx, rx) = smol::channel::bounded(1);
+    if ctl.send(ControlRequest { what, reply: tx }).await.is_err() {
+        return (false, "sim is shutting down".into());
+    }
+    let timeout = smol::Timer::after(Duration::from_secs(5));
+    match futures::future::select(Box::pin(rx.recv()), timeout).await {
+        Either::Left((Ok(r), _)) => r,
+        Either::Left((Err(_), _)) => (false, "sim is shutting down".into()),
+        Either::Right(_) => (false, "sim did not answer within 5 s".into()),
+    }
+}
+
+/// Answer every request of a Trigger service with what the tick loop did on `what`.
+async fn serve_trigger(
+    server: &ros2_client::Server<<Trigger as RosService>::Request, TriggerResponse>,
+    ctl: &smol::channel::Sender<ControlRequest>,
+    what: Control,
+) {
+    let mut s = std::pin::pin!(server.receive_request_stream());
+    while let Some(r) = s.next().await {
+        if let Ok((id, _)) = r {
+            let (success, message) = ask(ctl, what).await;
+            let _ = server
+                .async_send_response(id, TriggerResponse { success, message })
+                .await;
+        }
+    }
+}
+
 /// A request from a service to the tick loop.
+#[derive(Clone, Copy)]
 pub(super) enum Control {
     Pause(bool),
     Step,
@@ -54,38 +86,20 @@ pub(super) fn start_services(
             qos::service(),
         )
         .context("pause service")?;
-    let step = node
-        .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
+    let mut trigger = |name: &str, what: &str| {
+        node.create_server::<<Trigger as RosService>::Request, TriggerResponse>(
             ServiceMapping::Enhanced,
-            &sname(&names.step)?,
+            &sname(name)?,
             &Trigger::type_name(),
             qos::service(),
             qos::service(),
         )
-        .context("step service")?;
-    let reset = node
-        .create_server::<<Trigger as RosService>::Request, TriggerResponse>(
-            ServiceMapping::Enhanced,
-            &sname(&names.reset)?,
-            &Trigger::type_name(),
-            qos::service(),
-            qos::service(),
-        )
-        .context("reset service")?;
+        .with_context(|| format!("{what} service"))
+    };
+    let step = trigger(&names.step, "step")?;
+    let reset = trigger(&names.reset, "reset")?;
 
     msgs::sched::spawn_helper("sim-services", move || {
-        async fn ask(ctl: &smol::channel::Sender<ControlRequest>, what: Control) -> (bool, String) {
-            let (tx, rx) = smol::channel::bounded(1);
-            if ctl.send(ControlRequest { what, reply: tx }).await.is_err() {
-                return (false, "sim is shutting down".into());
-            }
-            let timeout = smol::Timer::after(Duration::from_secs(5));
-            match futures::future::select(Box::pin(rx.recv()), timeout).await {
-                Either::Left((Ok(r), _)) => r,
-                Either::Left((Err(_), _)) => (false, "sim is shutting down".into()),
-                Either::Right(_) => (false, "sim did not answer within 5 s".into()),
-            }
-        }
         let pause_loop = async {
             let mut s = std::pin::pin!(pause.receive_request_stream());
             while let Some(r) = s.next().await {
@@ -97,28 +111,8 @@ pub(super) fn start_services(
                 }
             }
         };
-        let step_loop = async {
-            let mut s = std::pin::pin!(step.receive_request_stream());
-            while let Some(r) = s.next().await {
-                if let Ok((id, _)) = r {
-                    let (success, message) = ask(&ctl, Control::Step).await;
-                    let _ = step
-                        .async_send_response(id, TriggerResponse { success, message })
-                        .await;
-                }
-            }
-        };
-        let reset_loop = async {
-            let mut s = std::pin::pin!(reset.receive_request_stream());
-            while let Some(r) = s.next().await {
-                if let Ok((id, _)) = r {
-                    let (success, message) = ask(&ctl, Control::Reset).await;
-                    let _ = reset
-                        .async_send_response(id, TriggerResponse { success, message })
-                        .await;
-                }
-            }
-        };
+        let step_loop = serve_trigger(&step, &ctl, Control::Step);
+        let reset_loop = serve_trigger(&reset, &ctl, Control::Reset);
         smol::block_on(futures::future::join3(pause_loop, step_loop, reset_loop));
     })
     .context("spawn services")?;
