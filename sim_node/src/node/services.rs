@@ -30,25 +30,29 @@ async fn ask(ctl: &smol::channel::Sender<ControlRequest>, what: Control) -> (boo
     }
 }
 
-/// Answer every request of a Trigger service with what the tick loop did on `what`.
-async fn serve_trigger(
-    server: &ros2_client::Server<<Trigger as RosService>::Request, TriggerResponse>,
+/// Answer every request of `server`: `what` says what it asks of the tick loop, and `reply`
+/// turns the loop's answer into the service's response.
+async fn serve<Req, Resp>(
+    server: &ros2_client::Server<Req, Resp>,
     ctl: &smol::channel::Sender<ControlRequest>,
-    what: Control,
-) {
+    what: impl Fn(&Req) -> Control,
+    reply: impl Fn(bool, String) -> Resp,
+) where
+    Req: ros2_client::Message + 'static,
+    Resp: ros2_client::Message + 'static,
+{
     let mut s = std::pin::pin!(server.receive_request_stream());
     while let Some(r) = s.next().await {
-        if let Ok((id, _)) = r {
-            let (success, message) = ask(ctl, what).await;
+        if let Ok((id, req)) = r {
+            let (success, message) = ask(ctl, what(&req)).await;
             let _ = server
-                .async_send_response(id, TriggerResponse { success, message })
+                .async_send_response(id, reply(success, message))
                 .await;
         }
     }
 }
 
 /// A request from a service to the tick loop.
-#[derive(Clone, Copy)]
 pub(super) enum Control {
     Pause(bool),
     Step,
@@ -100,19 +104,15 @@ pub(super) fn start_services(
     let reset = trigger(&names.reset, "reset")?;
 
     msgs::sched::spawn_helper("sim-services", move || {
-        let pause_loop = async {
-            let mut s = std::pin::pin!(pause.receive_request_stream());
-            while let Some(r) = s.next().await {
-                if let Ok((id, req)) = r {
-                    let (success, message) = ask(&ctl, Control::Pause(req.data)).await;
-                    let _ = pause
-                        .async_send_response(id, msgs::SetBoolResponse { success, message })
-                        .await;
-                }
-            }
-        };
-        let step_loop = serve_trigger(&step, &ctl, Control::Step);
-        let reset_loop = serve_trigger(&reset, &ctl, Control::Reset);
+        let pause_loop = serve(
+            &pause,
+            &ctl,
+            |req| Control::Pause(req.data),
+            |success, message| msgs::SetBoolResponse { success, message },
+        );
+        let trigger_reply = |success, message| TriggerResponse { success, message };
+        let step_loop = serve(&step, &ctl, |_| Control::Step, trigger_reply);
+        let reset_loop = serve(&reset, &ctl, |_| Control::Reset, trigger_reply);
         smol::block_on(futures::future::join3(pause_loop, step_loop, reset_loop));
     })
     .context("spawn services")?;
