@@ -101,9 +101,15 @@ impl Env {
             ("STACK_BENCH_RUN".into(), self.log_dir.display().to_string()),
             ("ROS_DOMAIN_ID".into(), domain.to_string()),
             ("ROS_DISTRO".into(), "kilted".into()),
+            // The caller's `RUST_LOG` reaches the nodes (to look into RustDDS's discovery
+            // during a run); without one, the nodes log what they log by default, and
+            // ros2-client's warnings are kept out of the per-node logs.
             (
                 "RUST_LOG".into(),
-                "info,rustdds=error,ros2_client=error".into(),
+                std::env::var("RUST_LOG")
+                    .ok()
+                    .filter(|v| !v.trim().is_empty())
+                    .unwrap_or_else(|| "info,rustdds=error,ros2_client=error".into()),
             ),
             ("PYTHONUNBUFFERED".into(), "1".into()),
         ]
