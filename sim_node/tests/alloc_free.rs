@@ -302,40 +302,58 @@ fn rejecting_a_decoded_command_allocates_nothing() {
 }
 
 /// RustDDS's part, counted and printed, not asserted: one reliable writer
-/// and reader of the node's `/joint_command` QoS in one participant, the
-/// sample a command; per sample, what `publish` allocates on the writing
-/// thread, what `take` (decode included, in place) allocates on the reading
-/// thread, and what the whole process allocates (RustDDS's event loop
-/// sending, receiving, acknowledging).
+/// and reader of the node's `/joint_command` QoS, the sample a command; per
+/// sample, what `publish` allocates on the writing thread, what `take`
+/// (decode included, in place) allocates on the reading thread, and what the
+/// whole process allocates (RustDDS's event loops sending, receiving,
+/// acknowledging). Twice: writer and reader in one participant (the event
+/// loop sends, a reader of the writer's own participant), and in two, as the
+/// nodes run (the writing thread sends each sample itself).
 #[test]
 fn what_dds_allocates_per_sample_is_counted() {
+    count_dds_allocations_per_sample(false);
+    count_dds_allocations_per_sample(true);
+}
+
+fn count_dds_allocations_per_sample(two_participants: bool) {
     const JOINTS: &[&str] = &["ankle"];
     let domain = std::env::var("ROS_DOMAIN_ID")
         .ok()
         .and_then(|d| d.parse().ok())
         .unwrap_or(100 + (std::process::id() % 100) as u16);
-    let ctx = msgs::ros_context_for_domain(domain).expect("context");
-    let mut node = ctx
-        .new_node(
-            ros2_client::NodeName::new("/", &format!("alloc_probe_{}", std::process::id()))
-                .unwrap(),
-            ros2_client::NodeOptions::new(),
-        )
-        .expect("node");
-    let topic_name =
-        ros2_client::Name::parse(&format!("/alloc_probe_{}", std::process::id())).unwrap();
-    let topic = node
-        .create_topic(
+    let name = format!(
+        "alloc_probe_{}_{}",
+        std::process::id(),
+        u8::from(two_participants)
+    );
+    let new_node = |role: &str| {
+        msgs::ros_context_for_domain(domain)
+            .expect("context")
+            .new_node(
+                ros2_client::NodeName::new("/", &format!("{name}_{role}")).unwrap(),
+                ros2_client::NodeOptions::new(),
+            )
+            .expect("node")
+    };
+    let mut node = new_node("writer");
+    let mut reader_node = two_participants.then(|| new_node("reader"));
+    let topic_name = ros2_client::Name::parse(&format!("/{name}")).unwrap();
+    let topic_of = |node: &mut ros2_client::Node| {
+        node.create_topic(
             &topic_name,
             <JointState as msgs::RosMessage>::type_name(),
             &msgs::qos::command(),
         )
-        .unwrap();
+        .unwrap()
+    };
+    let topic = topic_of(&mut node);
     let publisher: ros2_client::Publisher<Reused<JointState>> = node
         .create_publisher(&topic, Some(msgs::qos::command()))
         .unwrap();
-    let subscription: ros2_client::Subscription<Command> = node
-        .create_subscription(&topic, Some(msgs::qos::command_reader()))
+    let reader_node = reader_node.as_mut().unwrap_or(&mut node);
+    let reader_topic = topic_of(reader_node);
+    let subscription: ros2_client::Subscription<Command> = reader_node
+        .create_subscription(&reader_topic, Some(msgs::qos::command_reader()))
         .unwrap();
     let mut msg = Reused::new(Sender::new("pd", JOINTS).msg);
     let s = seed();
@@ -395,8 +413,13 @@ fn what_dds_allocates_per_sample_is_counted() {
     assert_eq!(arrived, N, "every sample arrives");
     let per = |c: usize| c as f64 / f64::from(N);
     eprintln!(
-        "RustDDS allocations per sample (reliable, 1 joint command): publish {:.1} on the \
+        "RustDDS allocations per sample (reliable, 1 joint command, {}): publish {:.1} on the \
          writing thread, take {:.1} on the reading thread, {:.1} in the whole process",
+        if two_participants {
+            "two participants"
+        } else {
+            "one participant"
+        },
         per(counts[0]),
         per(counts[1]),
         per(counts[2]),
