@@ -4,8 +4,10 @@ services under full-speed lockstep, and a real run recorded and plotted."""
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -160,7 +162,7 @@ def test_thread_priority_puts_the_loop_threads_under_sched_fifo(stack, ros):
         assert "SCHED_FIFO" in proc.wait_line(lambda l: "thread_priority" in l, 5.0)
 
 
-def test_a_refused_thread_priority_warns_and_runs_on_the_default_scheduler(stack, ros):
+def test_a_refused_thread_priority_warns_and_runs_on_the_default_scheduler(stack, ros, request):
     """Without the right to real-time priority (an unprivileged user), the node
     says so in one warning and runs, and answers, on the default scheduler."""
     if os.geteuid() != 0:
@@ -168,7 +170,13 @@ def test_a_refused_thread_priority_warns_and_runs_on_the_default_scheduler(stack
     exe = binary("controller_node")
     drop = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
     if subprocess.run([*drop, "test", "-x", str(exe)]).returncode != 0:
-        pytest.skip(f"{exe} is not executable by an unprivileged user")
+        # A checkout in a private directory (mktemp -d is mode 700): the
+        # same binary, copied where that user may run it.
+        shared = Path(tempfile.mkdtemp(prefix="stack-nobody-"))
+        request.addfinalizer(lambda: shutil.rmtree(shared, ignore_errors=True))
+        shared.chmod(0o755)
+        exe = Path(shutil.copy2(exe, shared / "controller_node"))
+        exe.chmod(0o755)
     c = stack.spawn("nobody", [*drop, exe, "--law", "gains", "--thread-priority", "30"])
     stack.sim("--active", "gains")
     line = c.wait_line(lambda l: "thread_priority" in l, 10.0)
