@@ -425,3 +425,51 @@ fn count_dds_allocations_per_sample(two_participants: bool) {
         per(counts[2]),
     );
 }
+
+/// Between ticks, a few times a second, the tick thread asks discovery how
+/// many writers the state topic has (another sim on the domain?). The
+/// counter is prepared once, so a count allocates nothing; it sees the
+/// node's own writer, as `publisher_count` does.
+#[test]
+fn counting_the_state_topics_writers_allocates_nothing() {
+    let domain = std::env::var("ROS_DOMAIN_ID")
+        .ok()
+        .and_then(|d| d.parse().ok())
+        .unwrap_or(100 + (std::process::id() % 100) as u16);
+    let name = format!("alloc_graph_{}", std::process::id());
+    let mut node = msgs::ros_context_for_domain(domain)
+        .expect("context")
+        .new_node(
+            ros2_client::NodeName::new("/", &name).unwrap(),
+            ros2_client::NodeOptions::new(),
+        )
+        .expect("node");
+    let topic_name = format!("/{name}");
+    let topic = node
+        .create_topic(
+            &ros2_client::Name::parse(&topic_name).unwrap(),
+            <JointState as msgs::RosMessage>::type_name(),
+            &msgs::qos::state(),
+        )
+        .unwrap();
+    let _publisher: ros2_client::Publisher<JointState> = node
+        .create_publisher(&topic, Some(msgs::qos::state()))
+        .unwrap();
+    let writers = node.topic_counter(&topic_name);
+    let start = Instant::now();
+    while writers.publishers() == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the node's own writer was never discovered"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let ((fewest, most), n) = allocations(|| {
+        (0..100)
+            .map(|_| writers.publishers())
+            .fold((usize::MAX, 0), |(lo, hi), c| (lo.min(c), hi.max(c)))
+    });
+    assert_eq!(n, 0, "allocations while counting 100 times");
+    assert_eq!((fewest, most), (1, 1));
+    assert_eq!(node.publisher_count(&topic_name), 1);
+}

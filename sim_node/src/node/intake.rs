@@ -289,10 +289,7 @@ impl Sim {
             return;
         }
         // Discovery lists this sim's own writer too.
-        let n = self
-            .node
-            .publisher_count(&self.cfg.names.joint_states)
-            .saturating_sub(1);
+        let n = self.state_writers.publishers().saturating_sub(1);
         match others.update(n, now) {
             Some(Episode::Began) => {
                 error!(

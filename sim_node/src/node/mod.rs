@@ -30,7 +30,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context as _};
 use msgs::{JointState, Reused};
-use ros2_client::{Node, NodeName, NodeOptions, Subscription};
+use ros2_client::{Node, NodeName, NodeOptions, Subscription, TopicCounter};
 use sim_core::Sim as SimWorld;
 use sim_loop::{TickCore, TickReport, Waited};
 use tracing::{error, info, warn};
@@ -132,6 +132,9 @@ struct Sim {
     seeds: intake::Seeds,
     /// The `/joint_states` message, updated in place and published by handle.
     state_msg: Reused<JointState>,
+    /// The writers discovery sees on the state topic (this sim's own too),
+    /// counted between ticks without allocating.
+    state_writers: TopicCounter,
 }
 
 /// How recently a controller must have been heard for a switch to it (s).
@@ -223,6 +226,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
     };
     let core = TickCore::new(scenario, sup, cfg.impulses.clone());
     let state_msg = Reused::new(wire::state_message(shared.other_sims.instance(), joints));
+    let state_writers = node.topic_counter(&cfg.names.joint_states);
     let mut sim = Sim {
         cfg,
         core,
@@ -237,6 +241,7 @@ pub fn run(cfg: SimConfig) -> anyhow::Result<()> {
         last_watchdog: None,
         seeds: intake::Seeds::new(),
         state_msg,
+        state_writers,
     };
     info!(
         "sim '{}' (instance '{}') up: {} scenario, joints '{}', {} mode at {} Hz, {} substeps, active '{}'",
