@@ -237,3 +237,125 @@ pub fn start(
             source,
         })
 }
+
+#[cfg(test)]
+mod tests {
+    use std::net::TcpStream;
+    use std::os::linux::net::TcpStreamExt;
+    use std::time::{Duration, Instant};
+
+    use msgs::{Header, JointState, Time};
+    use tungstenite::{client::IntoClientRequest, Message, WebSocket};
+
+    use super::*;
+
+    const SUBPROTOCOL: &str = "foxglove.sdk.v1";
+
+    fn id_of(advertise: &serde_json::Value, topic: &str) -> Option<u64> {
+        advertise["channels"]
+            .as_array()?
+            .iter()
+            .find(|c| c["topic"] == topic)?["id"]
+            .as_u64()
+    }
+
+    /// Publish state `k`; the time between the arrivals of its two frames, or `None` if they
+    /// did not both arrive within the read timeout.
+    fn pair(ws: &mut WebSocket<TcpStream>, channels: &Channels, k: u32) -> Option<Duration> {
+        channels.publish(&Received {
+            event: Event::State(JointState {
+                header: Header::new(Time { sec: 1, nanosec: k }, "sim"),
+                name: vec!["ankle".into()],
+                position: vec![0.01],
+                velocity: vec![0.0],
+                effort: vec![0.0],
+            }),
+            published_ns: None,
+        });
+        let mut first = None;
+        loop {
+            match ws.read() {
+                // Message data (op 1); the others (status, advertise) are not frames of a state.
+                Ok(Message::Binary(b)) if b.first() == Some(&1) => match first {
+                    None => first = Some(Instant::now()),
+                    Some(t) => return Some(t.elapsed()),
+                },
+                Ok(_) => {}
+                Err(_) => return None,
+            }
+        }
+    }
+
+    /// Each state is logged as two frames back to back, `/joint_states` and `/scene`. A client
+    /// that has sent anything (every client sends its subscribe) may acknowledge in delayed
+    /// mode, for up to 40 ms; the second frame must not wait for that ACK behind the first
+    /// (Nagle's algorithm). The client is put in delayed-ACK mode before each state, so a held
+    /// frame is held every time: the fastest of five pairs says whether any was sent at once.
+    #[test]
+    fn a_frame_written_behind_another_goes_out_without_waiting_for_the_clients_ack() {
+        let ctx = Context::new();
+        let channels = Channels::new(&ctx, scene::Geometry::ankle(Some(1.0))).unwrap();
+        let (tx, _rx) = smol::channel::bounded(1);
+        let listener = Arc::new(Listener::new(false, 1.0, tx));
+        let server = start(&ctx, "127.0.0.1", 0, false, listener).unwrap();
+        let addr = format!("127.0.0.1:{}", server.port());
+
+        let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().unwrap());
+        let stream = TcpStream::connect(&addr).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let (mut ws, _) = tungstenite::client::client(req, stream).unwrap();
+
+        let mut ids = None;
+        while ids.is_none() {
+            if let Message::Text(t) = ws.read().unwrap() {
+                let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+                if v["op"] == "advertise" {
+                    ids = id_of(&v, channels::JOINT_STATES.topic)
+                        .zip(id_of(&v, channels::SCENE.topic));
+                }
+            }
+        }
+        let (states, scene) = ids.unwrap();
+        let subscribe = serde_json::json!({
+            "op": "subscribe",
+            "subscriptions": [{"id": 1, "channelId": states}, {"id": 2, "channelId": scene}],
+        });
+        ws.send(Message::text(subscribe.to_string())).unwrap();
+
+        // The subscription is in place once a state's frames arrive.
+        let start = Instant::now();
+        let mut k = 0;
+        ws.get_ref()
+            .set_read_timeout(Some(Duration::from_millis(100)))
+            .unwrap();
+        while {
+            k += 1;
+            pair(&mut ws, &channels, k).is_none()
+        } {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "never subscribed"
+            );
+        }
+        ws.get_ref()
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let mut gaps = Vec::new();
+        for _ in 0..5 {
+            // Let the earlier frames be acknowledged, then acknowledge in delayed mode.
+            std::thread::sleep(Duration::from_millis(60));
+            ws.get_ref().set_quickack(false).unwrap();
+            k += 1;
+            gaps.push(pair(&mut ws, &channels, k).expect("both frames of a state arrive"));
+        }
+        let fastest = gaps.iter().min().unwrap();
+        assert!(
+            *fastest < Duration::from_millis(20),
+            "the second frame of every state waited for the client's ACK: {gaps:?}"
+        );
+    }
+}
