@@ -315,26 +315,30 @@ fn what_dds_allocates_per_sample_is_counted() {
     count_dds_allocations_per_sample(true);
 }
 
-fn count_dds_allocations_per_sample(two_participants: bool) {
-    const JOINTS: &[&str] = &["ankle"];
+/// A node named `name` in its own participant, on the test's domain
+/// (`ROS_DOMAIN_ID`, else one derived from the process id).
+fn probe_node(name: &str) -> ros2_client::Node {
     let domain = std::env::var("ROS_DOMAIN_ID")
         .ok()
         .and_then(|d| d.parse().ok())
         .unwrap_or(100 + (std::process::id() % 100) as u16);
+    msgs::ros_context_for_domain(domain)
+        .expect("context")
+        .new_node(
+            ros2_client::NodeName::new("/", name).unwrap(),
+            ros2_client::NodeOptions::new(),
+        )
+        .expect("node")
+}
+
+fn count_dds_allocations_per_sample(two_participants: bool) {
+    const JOINTS: &[&str] = &["ankle"];
     let name = format!(
         "alloc_probe_{}_{}",
         std::process::id(),
         u8::from(two_participants)
     );
-    let new_node = |role: &str| {
-        msgs::ros_context_for_domain(domain)
-            .expect("context")
-            .new_node(
-                ros2_client::NodeName::new("/", &format!("{name}_{role}")).unwrap(),
-                ros2_client::NodeOptions::new(),
-            )
-            .expect("node")
-    };
+    let new_node = |role: &str| probe_node(&format!("{name}_{role}"));
     let mut node = new_node("writer");
     let mut reader_node = two_participants.then(|| new_node("reader"));
     let topic_name = ros2_client::Name::parse(&format!("/{name}")).unwrap();
@@ -432,18 +436,8 @@ fn count_dds_allocations_per_sample(two_participants: bool) {
 /// node's own writer, as `publisher_count` does.
 #[test]
 fn counting_the_state_topics_writers_allocates_nothing() {
-    let domain = std::env::var("ROS_DOMAIN_ID")
-        .ok()
-        .and_then(|d| d.parse().ok())
-        .unwrap_or(100 + (std::process::id() % 100) as u16);
     let name = format!("alloc_graph_{}", std::process::id());
-    let mut node = msgs::ros_context_for_domain(domain)
-        .expect("context")
-        .new_node(
-            ros2_client::NodeName::new("/", &name).unwrap(),
-            ros2_client::NodeOptions::new(),
-        )
-        .expect("node");
+    let mut node = probe_node(&name);
     let topic_name = format!("/{name}");
     let topic = node
         .create_topic(

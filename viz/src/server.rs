@@ -247,17 +247,9 @@ mod tests {
     use msgs::{Header, JointState, Time};
     use tungstenite::{client::IntoClientRequest, Message, WebSocket};
 
+    use bench::viz::{channel_id, message_header, SUBPROTOCOL};
+
     use super::*;
-
-    const SUBPROTOCOL: &str = "foxglove.sdk.v1";
-
-    fn id_of(advertise: &serde_json::Value, topic: &str) -> Option<u64> {
-        advertise["channels"]
-            .as_array()?
-            .iter()
-            .find(|c| c["topic"] == topic)?["id"]
-            .as_u64()
-    }
 
     /// Publish state `k`; the time between the arrivals of its two frames, or `None` if they
     /// did not both arrive within the read timeout.
@@ -275,8 +267,8 @@ mod tests {
         let mut first = None;
         loop {
             match ws.read() {
-                // Message data (op 1); the others (status, advertise) are not frames of a state.
-                Ok(Message::Binary(b)) if b.first() == Some(&1) => match first {
+                // Message data; the others (status, advertise) are not frames of a state.
+                Ok(Message::Binary(b)) if message_header(&b).is_some() => match first {
                     None => first = Some(Instant::now()),
                     Some(t) => return Some(t.elapsed()),
                 },
@@ -312,11 +304,8 @@ mod tests {
         let mut ids = None;
         while ids.is_none() {
             if let Message::Text(t) = ws.read().unwrap() {
-                let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
-                if v["op"] == "advertise" {
-                    ids = id_of(&v, channels::JOINT_STATES.topic)
-                        .zip(id_of(&v, channels::SCENE.topic));
-                }
+                ids = channel_id(t.as_str(), channels::JOINT_STATES.topic)
+                    .zip(channel_id(t.as_str(), channels::SCENE.topic));
             }
         }
         let (states, scene) = ids.unwrap();
