@@ -54,11 +54,19 @@ def test_plot_picks_one_robot_out_of_a_two_robot_bag(stack, ros_factory, tmp_pat
     assert wait_until(lambda: set(TOPICS) <= subscribed(rec.output()), 20.0), rec.output()
     states = {ns: ros.record(f"{ns}/joint_states") for ns in ROBOTS}
     assert wait_until(lambda: all(len(s.msgs()) > 10 for s in states.values()), 20.0)
+    # The push's writer is made and matched by robot 2's sim and by `record` before it is used:
+    # a reader that has not yet discovered a new writer drops its first sample and gets it on the
+    # writer's next heartbeat (3 s in Fast DDS), which `record` would stamp seconds after the sim
+    # applied it. The second's wait lets each reader's side of the match settle too.
+    assert ros.wait_subscribers("/robot2/impulse", 2, timeout=20.0)
     time.sleep(1.0)
-    # A push on robot 2 only (sent again until it moves: the sim may match a new writer late).
+    # A push on robot 2 only, sent again until robot 2 moves after it and every reader acked it.
     for _ in range(4):
-        ros.impulse((0.0, 3.0, 0.0), topic="/robot2/impulse", ack_timeout=3.0)
-        if wait_until(lambda: max(abs(m.position[0]) for m in states["/robot2"].msgs()) > 1e-3, 2.0):
+        before = len(states["/robot2"].msgs())
+        acked = ros.impulse((0.0, 3.0, 0.0), topic="/robot2/impulse", ack_timeout=3.0)
+        moved = wait_until(lambda: max((abs(m.position[0]) for m in states["/robot2"].msgs()[before:]),
+                                       default=0.0) > 1e-3, 2.0)
+        if acked and moved:
             break
     time.sleep(1.5)
     assert rec.stop() == 0, rec.output()
