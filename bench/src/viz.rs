@@ -15,7 +15,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{anyhow, bail, Context as _};
 use serde::Serialize;
 use tungstenite::client::IntoClientRequest as _;
-use tungstenite::Message;
+use tungstenite::{Message, WebSocket};
 
 use crate::dds::{sim_args, Ctrl, Env};
 use crate::procs::{check_interrupted, Child};
@@ -85,6 +85,28 @@ pub fn message_header(frame: &[u8]) -> Option<(u32, u64)> {
     Some((sub, t))
 }
 
+/// A blocking WebSocket client of the Foxglove server at `addr` (`HOST:PORT`), asking for
+/// [`SUBPROTOCOL`], its socket's reads timing out after `read_timeout`.
+pub fn connect(addr: &str, read_timeout: Duration) -> anyhow::Result<WebSocket<TcpStream>> {
+    let mut req = format!("ws://{addr}/").into_client_request()?;
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse()?);
+    let stream = TcpStream::connect(addr).with_context(|| format!("connecting to {addr}"))?;
+    stream.set_read_timeout(Some(read_timeout))?;
+    let (ws, _) =
+        tungstenite::client::client(req, stream).map_err(|e| anyhow!("handshake: {e}"))?;
+    Ok(ws)
+}
+
+/// The client's `subscribe` message for `(subscription id, channel id)` pairs.
+pub fn subscribe(subscriptions: &[(u32, u64)]) -> Message {
+    let subs: Vec<_> = subscriptions
+        .iter()
+        .map(|(id, channel)| serde_json::json!({"id": id, "channelId": channel}))
+        .collect();
+    Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subs}).to_string())
+}
+
 /// Run one segment at `rate_hz`: `warmup_s` left out, then `measure_s` of frames.
 pub fn run_viz(
     env: &mut Env,
@@ -111,14 +133,8 @@ pub fn run_viz(
     let mut viz = Child::spawn("viz", &viz_bin, &viz_args, &child_env, &dir, env.sched)?;
     viz.wait_for_line("VIZ ws://", Duration::from_secs(30))?;
     let url = ws_url(&viz.output()).context("no ws:// address in viz's output")?;
-    let mut req = url.as_str().into_client_request()?;
-    req.headers_mut()
-        .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse()?);
     let addr = url.trim_start_matches("ws://").trim_end_matches('/');
-    let stream = TcpStream::connect(addr).with_context(|| format!("connecting to {addr}"))?;
-    stream.set_read_timeout(Some(Duration::from_millis(200)))?;
-    let (mut ws, _) =
-        tungstenite::client::client(req, stream).map_err(|e| anyhow!("handshake: {e}"))?;
+    let mut ws = connect(addr, Duration::from_millis(200))?;
     let started = Instant::now();
     let limit = Duration::from_secs_f64(warmup_s + measure_s + 30.0);
     let mut sub: Option<(u32, Instant)> = None;
@@ -159,11 +175,7 @@ pub fn run_viz(
             (Message::Text(t), None) => {
                 if let Some(id) = channel_id(t.as_str(), TOPIC) {
                     let sid = 1u32;
-                    let m = serde_json::json!({
-                        "op": "subscribe",
-                        "subscriptions": [{"id": sid, "channelId": id}],
-                    });
-                    ws.send(Message::text(m.to_string()))?;
+                    ws.send(subscribe(&[(sid, id)]))?;
                     sub = Some((sid, Instant::now()));
                 }
             }

@@ -245,9 +245,9 @@ mod tests {
     use std::time::{Duration, Instant};
 
     use msgs::{Header, JointState, Time};
-    use tungstenite::{client::IntoClientRequest, Message, WebSocket};
+    use tungstenite::{Message, WebSocket};
 
-    use bench::viz::{channel_id, message_header, SUBPROTOCOL};
+    use bench::viz::{channel_id, connect, message_header, subscribe};
 
     use super::*;
 
@@ -291,15 +291,7 @@ mod tests {
         let listener = Arc::new(Listener::new(false, 1.0, tx));
         let server = start(&ctx, "127.0.0.1", 0, false, listener).unwrap();
         let addr = format!("127.0.0.1:{}", server.port());
-
-        let mut req = format!("ws://{addr}/").into_client_request().unwrap();
-        req.headers_mut()
-            .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().unwrap());
-        let stream = TcpStream::connect(&addr).unwrap();
-        stream
-            .set_read_timeout(Some(Duration::from_secs(5)))
-            .unwrap();
-        let (mut ws, _) = tungstenite::client::client(req, stream).unwrap();
+        let mut ws = connect(&addr, Duration::from_secs(5)).unwrap();
 
         let mut ids = None;
         while ids.is_none() {
@@ -309,11 +301,7 @@ mod tests {
             }
         }
         let (states, scene) = ids.unwrap();
-        let subscribe = serde_json::json!({
-            "op": "subscribe",
-            "subscriptions": [{"id": 1, "channelId": states}, {"id": 2, "channelId": scene}],
-        });
-        ws.send(Message::text(subscribe.to_string())).unwrap();
+        ws.send(subscribe(&[(1, states), (2, scene)])).unwrap();
 
         // The subscription is in place once a state's frames arrive.
         let start = Instant::now();
@@ -321,10 +309,11 @@ mod tests {
         ws.get_ref()
             .set_read_timeout(Some(Duration::from_millis(100)))
             .unwrap();
-        while {
+        loop {
             k += 1;
-            pair(&mut ws, &channels, k).is_none()
-        } {
+            if pair(&mut ws, &channels, k).is_some() {
+                break;
+            }
             assert!(
                 start.elapsed() < Duration::from_secs(10),
                 "never subscribed"
